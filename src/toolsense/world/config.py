@@ -1,0 +1,120 @@
+"""World settings: physics, sensing and rendering, with named presets.
+
+The defaults are chosen so that a full 434-step episode with a 600 ml particle bed simulates at
+least in real time on one CPU core (``benchmarks/world_speed.py`` measures it): PGS solver with
+elliptic friction cones, a capped iteration count, a 5 ms step and coarse-grained particles (see
+``ingredients``). Why PGS: once the held spatula touches the grain bed, the grip contacts join
+one island with hundreds of grain contacts, and CG capped at 20-50 iterations leaves the grip
+forces unconverged, so the handle chatters out of the fingers; PGS at 20 iterations holds it and
+costs about 2 ms per step at 120-170 particles (Newton is ~50x slower on particle beds). ``paper`` keeps the same physics with finer
+particles and the paper's image size; ``tiny`` is for tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+
+class WorldConfigError(ValueError):
+    """An invalid world setting; the message names the field."""
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Everything about the simulated kitchen that is a choice rather than a fact.
+
+    Rates follow the paper: control, camera and joints at 10 Hz; force and tactile sampled at
+    40 Hz and averaged over 4 samples. ``timestep`` must divide the 40 Hz period.
+    """
+
+    timestep: float = 0.005
+    solver: str = "PGS"
+    solver_iterations: int = 20
+    solver_tolerance: float = 1e-6
+    impratio: float = 3.0
+    control_hz: float = 10.0
+    sensor_hz: float = 40.0
+    image_width: int = 128
+    image_height: int = 96
+    render: bool = True
+    # Coarse-graining of particle ingredients: sphere radius multiplier and packing fraction.
+    particle_radius_scale: float = 1.0
+    packing_fraction: float = 0.6
+    # Settling time after the ingredient is dropped into the pot, before the episode starts.
+    settle_seconds: float = 0.6
+    # The paper's episode: 142 stirring steps + 292 motion steps at 10 Hz.
+    stir_steps: int = 142
+    motion_steps: int = 292
+    # The largest grip strength the gripper can exert (N per finger).
+    max_grip_force: float = 40.0
+    # Speed above which a body counts as exploding (m/s); a real kitchen never gets near it.
+    max_body_speed: float = 8.0
+
+    def __post_init__(self) -> None:
+        positive = ("timestep", "solver_tolerance", "impratio", "control_hz", "sensor_hz",
+                    "particle_radius_scale", "max_grip_force", "max_body_speed")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+                raise WorldConfigError(f"world config: field {name!r}: expected a positive number, got {value!r}")
+        for name in ("solver_iterations", "image_width", "image_height", "stir_steps", "motion_steps"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                raise WorldConfigError(f"world config: field {name!r}: expected a positive integer, got {value!r}")
+        if not 0.3 <= self.packing_fraction <= 0.74:
+            raise WorldConfigError(f"world config: field 'packing_fraction': {self.packing_fraction!r} outside [0.3, 0.74]")
+        if self.solver not in ("PGS", "CG", "Newton"):
+            raise WorldConfigError(f"world config: field 'solver': expected PGS, CG or Newton, got {self.solver!r}")
+        if self.settle_seconds < 0:
+            raise WorldConfigError("world config: field 'settle_seconds': must be >= 0")
+        if abs(self.sensor_hz / self.control_hz - round(self.sensor_hz / self.control_hz)) > 1e-9:
+            raise WorldConfigError("world config: field 'sensor_hz': must be a whole multiple of control_hz")
+        steps = 1.0 / (self.sensor_hz * self.timestep)
+        if abs(steps - round(steps)) > 1e-6:
+            raise WorldConfigError(f"world config: field 'timestep': {self.timestep} s does not divide the {1 / self.sensor_hz} s sensor period")
+
+    @property
+    def physics_steps_per_sample(self) -> int:
+        return int(round(1.0 / (self.sensor_hz * self.timestep)))
+
+    @property
+    def samples_per_control(self) -> int:
+        return int(round(self.sensor_hz / self.control_hz))
+
+    @property
+    def episode_steps(self) -> int:
+        return self.stir_steps + self.motion_steps
+
+    def replace(self, **changes: Any) -> "WorldConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], where: str = "world config") -> "WorldConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise WorldConfigError(f"{where}: unknown field {sorted(unknown)[0]!r}")
+        return cls(**values)
+
+
+WORLD_PRESETS: dict[str, WorldConfig] = {
+    # Tests: shorter episodes, coarser particles, small images; same physics model.
+    "tiny": WorldConfig(image_width=64, image_height=48, particle_radius_scale=1.3, settle_seconds=0.4,
+                        stir_steps=30, motion_steps=40),
+    "quick": WorldConfig(),
+    # Paper sizes; finer particles cost about 2x (run it on a bigger machine or be patient).
+    "paper": WorldConfig(particle_radius_scale=0.8),
+}
+
+
+def world_preset(name: str) -> WorldConfig:
+    try:
+        return WORLD_PRESETS[name]
+    except KeyError:
+        raise WorldConfigError(f"unknown world preset {name!r}; known: {', '.join(WORLD_PRESETS)}") from None

@@ -1,0 +1,275 @@
+"""Ingredients as data: a TOML catalogue of intrinsic and extrinsic characteristics.
+
+The paper's point is that *intrinsic* characteristics (weight, friction, hardness) and *extrinsic*
+ones (colour, size, shape, position, pose) decide which tool to use and how. Here they are declared
+per ingredient in a file, never in code, so a user can add their own with a file of the same format.
+
+Particle ingredients (granular, liquid) are coarse-grained: each rigid sphere stands for a parcel of
+ingredient of volume ``sphere volume / packing_fraction``, and carries that parcel's real mass
+(``bulk_density`` x parcel volume). So the weight the arm feels is the true weight of the amount in
+millilitres, while the particle count stays small enough for a CPU.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from enum import Enum
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+
+class IngredientError(ValueError):
+    """A malformed ingredient file or entry; the message names the file, ingredient and field."""
+
+
+class Kind(str, Enum):
+    GRANULAR = "granular"
+    LIQUID = "liquid"
+    BLOCK = "block"
+
+    @property
+    def is_particles(self) -> bool:
+        return self is not Kind.BLOCK
+
+    @property
+    def best_tool(self) -> str:
+        """Ladle for what pours (grains, liquids), turner for what must be slid under."""
+        return "turner" if self is Kind.BLOCK else "ladle"
+
+    @property
+    def amount_unit(self) -> str:
+        return "blocks" if self is Kind.BLOCK else "ml"
+
+
+BLOCK_SHAPES = ("box", "cylinder", "ellipsoid", "capsule")
+
+
+@dataclass(frozen=True)
+class Ingredient:
+    """One ingredient's characteristics.
+
+    Intrinsic: ``bulk_density`` (g/ml as served, particles) or ``block_mass`` (kg, blocks),
+    ``friction`` (sliding coefficient), ``stiffness`` in (0, 1] (1 = rigid; lower = softer contact),
+    ``condim`` (MuJoCo contact model: 1 frictionless, 3 sliding, 4 torsional, 6 rolling).
+    Extrinsic: ``color`` (RGB in [0, 1]), ``particle_radius`` (m) or ``block_size`` (full extents, m),
+    ``shape``.
+    """
+
+    name: str
+    kind: Kind
+    color: tuple[float, float, float]
+    friction: float
+    stiffness: float = 1.0
+    condim: int = 3
+    bulk_density: float = 0.0
+    particle_radius: float = 0.0
+    block_mass: float = 0.0
+    block_size: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    shape: str = "sphere"
+    trained: bool = False
+    amounts: tuple[float, ...] = ()
+    description: str = ""
+
+    @property
+    def best_tool(self) -> str:
+        return self.kind.best_tool
+
+    def parcel_volume_ml(self, packing_fraction: float, radius_scale: float = 1.0) -> float:
+        """Millilitres of ingredient one sphere stands for (sphere volume / packing fraction)."""
+        radius = self.particle_radius * radius_scale
+        return (4.0 / 3.0) * math.pi * radius**3 * 1e6 / packing_fraction
+
+    def count_for(self, amount: float, packing_fraction: float, radius_scale: float = 1.0) -> int:
+        """Number of bodies for an amount: ml for particle kinds, blocks for blocks."""
+        if self.kind is Kind.BLOCK:
+            return int(round(amount))
+        return max(1, int(round(amount / self.parcel_volume_ml(packing_fraction, radius_scale))))
+
+    def particle_mass(self, packing_fraction: float, radius_scale: float = 1.0) -> float:
+        """kg per sphere: the real mass of the parcel of ingredient it stands for."""
+        return self.bulk_density * self.parcel_volume_ml(packing_fraction, radius_scale) * 1e-3
+
+
+@dataclass(frozen=True)
+class Catalogue:
+    """Ingredients by name, in file order."""
+
+    ingredients: dict[str, Ingredient] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> Ingredient:
+        try:
+            return self.ingredients[name]
+        except KeyError:
+            known = ", ".join(self.ingredients)
+            raise IngredientError(f"unknown ingredient {name!r}; known: {known}") from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.ingredients
+
+    def __iter__(self):
+        return iter(self.ingredients.values())
+
+    def __len__(self) -> int:
+        return len(self.ingredients)
+
+    def names(self) -> list[str]:
+        return list(self.ingredients)
+
+    def trained(self) -> list[Ingredient]:
+        return [ing for ing in self if ing.trained]
+
+    def untrained(self) -> list[Ingredient]:
+        return [ing for ing in self if not ing.trained]
+
+    def merged(self, other: "Catalogue") -> "Catalogue":
+        """This catalogue with ``other``'s ingredients added (same names replaced)."""
+        return Catalogue({**self.ingredients, **other.ingredients})
+
+
+_ALLOWED_KEYS = {
+    "name", "kind", "trained", "description", "amounts",
+    "bulk_density", "block_mass", "friction", "stiffness", "condim",
+    "color", "particle_radius", "block_size", "shape",
+}
+
+
+def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingredient:
+    label = entry.get("name", f"#{index}") if isinstance(entry, Mapping) else f"#{index}"
+
+    def fail(fieldname: str, problem: str) -> IngredientError:
+        return IngredientError(f"{where}: ingredient {label!r}: field {fieldname!r}: {problem}")
+
+    if not isinstance(entry, Mapping):
+        raise IngredientError(f"{where}: ingredient #{index}: expected a table, got {type(entry).__name__}")
+    unknown = set(entry) - _ALLOWED_KEYS
+    if unknown:
+        raise fail(sorted(unknown)[0], "unknown field")
+
+    def number(fieldname: str, low: float, high: float, default: float | None = None) -> float:
+        if fieldname not in entry:
+            if default is None:
+                raise fail(fieldname, "missing")
+            return default
+        value = entry[fieldname]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise fail(fieldname, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value) or not (low <= value <= high):
+            raise fail(fieldname, f"{value!r} outside [{low}, {high}]")
+        return value
+
+    def vector(fieldname: str, low: float, high: float) -> tuple[float, float, float]:
+        value = entry.get(fieldname)
+        if value is None:
+            raise fail(fieldname, "missing")
+        if not isinstance(value, list) or len(value) != 3:
+            raise fail(fieldname, f"expected a list of 3 numbers, got {value!r}")
+        out = []
+        for item in value:
+            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+                raise fail(fieldname, f"expected numbers, got {item!r}")
+            if not (low <= item <= high):
+                raise fail(fieldname, f"{item!r} outside [{low}, {high}]")
+            out.append(float(item))
+        return (out[0], out[1], out[2])
+
+    name = entry.get("name")
+    if not isinstance(name, str) or not name.strip() or not name.replace(" ", "_").replace("-", "_").isidentifier():
+        raise fail("name", f"expected a plain name (letters, digits, spaces, - or _), got {name!r}")
+    try:
+        kind = Kind(entry.get("kind"))
+    except ValueError:
+        raise fail("kind", f"expected one of {[k.value for k in Kind]}, got {entry.get('kind')!r}") from None
+    trained = entry.get("trained", False)
+    if not isinstance(trained, bool):
+        raise fail("trained", f"expected true or false, got {trained!r}")
+    description = entry.get("description", "")
+    if not isinstance(description, str):
+        raise fail("description", "expected a string")
+
+    condim = entry.get("condim", 1 if kind is Kind.LIQUID else 3)
+    if condim not in (1, 3, 4, 6) or isinstance(condim, bool):
+        raise fail("condim", f"expected 1, 3, 4 or 6, got {condim!r}")
+    friction = number("friction", 0.0, 3.0, 0.0 if kind is Kind.LIQUID else None)
+    stiffness = number("stiffness", 0.01, 1.0, 1.0)
+    color = vector("color", 0.0, 1.0)
+
+    amounts_raw = entry.get("amounts", [600.0] if kind.is_particles else [1.0])
+    if not isinstance(amounts_raw, list) or not amounts_raw:
+        raise fail("amounts", f"expected a non-empty list, got {amounts_raw!r}")
+    amounts: list[float] = []
+    for amount in amounts_raw:
+        if isinstance(amount, bool) or not isinstance(amount, (int, float)) or not math.isfinite(amount) or amount <= 0:
+            raise fail("amounts", f"expected positive numbers, got {amount!r}")
+        if kind is Kind.BLOCK and (amount != int(amount) or amount > 4):
+            raise fail("amounts", f"blocks come in whole numbers from 1 to 4, got {amount!r}")
+        if kind.is_particles and amount > 1500:
+            raise fail("amounts", f"{amount!r} ml does not fit the pot (at most 1500)")
+        amounts.append(float(amount))
+
+    if kind.is_particles:
+        for forbidden in ("block_mass", "block_size"):
+            if forbidden in entry:
+                raise fail(forbidden, f"only blocks have {forbidden}")
+        shape = entry.get("shape", "sphere")
+        if shape != "sphere":
+            raise fail("shape", f"particles are spheres, got {shape!r}")
+        return Ingredient(
+            name=name, kind=kind, color=color, friction=friction, stiffness=stiffness, condim=condim,
+            bulk_density=number("bulk_density", 0.05, 3.0),
+            particle_radius=number("particle_radius", 0.002, 0.02),
+            shape="sphere", trained=trained, amounts=tuple(amounts), description=description,
+        )
+    for forbidden in ("bulk_density", "particle_radius"):
+        if forbidden in entry:
+            raise fail(forbidden, f"blocks have block_mass and block_size, not {forbidden}")
+    shape = entry.get("shape", "box")
+    if shape not in BLOCK_SHAPES:
+        raise fail("shape", f"expected one of {list(BLOCK_SHAPES)}, got {shape!r}")
+    return Ingredient(
+        name=name, kind=kind, color=color, friction=friction, stiffness=stiffness, condim=condim,
+        block_mass=number("block_mass", 0.002, 1.0),
+        block_size=vector("block_size", 0.01, 0.14),
+        shape=shape, trained=trained, amounts=tuple(amounts), description=description,
+    )
+
+
+def parse_catalogue(text: str, where: str) -> Catalogue:
+    """Parse catalogue TOML text; ``where`` names the source in error messages."""
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise IngredientError(f"{where}: not valid TOML: {error}") from None
+    entries = document.get("ingredient")
+    extra = set(document) - {"ingredient"}
+    if extra:
+        raise IngredientError(f"{where}: unknown top-level key {sorted(extra)[0]!r} (expected [[ingredient]] tables)")
+    if not isinstance(entries, list) or not entries:
+        raise IngredientError(f"{where}: no [[ingredient]] tables found")
+    ingredients: dict[str, Ingredient] = {}
+    for index, entry in enumerate(entries):
+        ingredient = _parse_ingredient(entry, where, index)
+        if ingredient.name in ingredients:
+            raise IngredientError(f"{where}: ingredient {ingredient.name!r}: field 'name': defined twice")
+        ingredients[ingredient.name] = ingredient
+    return Catalogue(ingredients)
+
+
+def load_catalogue(path: str | Path) -> Catalogue:
+    """Load a user's ingredient file (same format as the shipped catalogue)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise IngredientError(f"{path}: cannot read ingredient file: {error}") from None
+    return parse_catalogue(text, str(path))
+
+
+def default_catalogue(extra: str | Path | None = None) -> Catalogue:
+    """The shipped catalogue (paper's 6 training + 9 untrained ingredients), plus a user file."""
+    text = resources.files("toolsense.world").joinpath("catalogue/ingredients.toml").read_text(encoding="utf-8")
+    catalogue = parse_catalogue(text, "toolsense/world/catalogue/ingredients.toml")
+    return catalogue.merged(load_catalogue(extra)) if extra is not None else catalogue

@@ -1,0 +1,79 @@
+"""Inverse kinematics of the arm with mink, on a robot-only copy of the kitchen model.
+
+A separate small model keeps IK independent of how many ingredient bodies the scene holds; the
+arm's joints come first in both models, so joint vectors carry over unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+
+from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot
+
+
+class IKError(RuntimeError):
+    """The arm cannot reach a requested pose within tolerance."""
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A target for the grip point: position (m) and rotation matrix of the gripper frame."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+
+
+def build_robot_model(layout: KitchenLayout) -> mujoco.MjModel:
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    _add_fixtures(spec, layout)
+    _add_robot(spec, layout)
+    return spec.compile()
+
+
+class ArmIK:
+    """Differential IK (mink + daqp) for the grip point, with joint limits and a posture prior."""
+
+    def __init__(self, layout: KitchenLayout, posture: np.ndarray | None = None) -> None:
+        self.model = build_robot_model(layout)
+        self.configuration = mink.Configuration(self.model)
+        self.task = mink.FrameTask("grip_point", "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
+        self.posture_task = mink.PostureTask(self.model, cost=1e-3)
+        q = np.zeros(self.model.nq)
+        if posture is not None:
+            q[: len(posture)] = posture
+        self.posture_task.set_target(q)
+        self.limits = [mink.ConfigurationLimit(self.model)]
+        self.arm_qpos = np.array([self.model.joint(name).qposadr[0] for name in ARM_JOINTS])
+
+    def forward(self, arm_q: np.ndarray) -> Pose:
+        """Grip-point pose for arm joint angles."""
+        q = np.zeros(self.model.nq)
+        q[self.arm_qpos] = arm_q
+        self.configuration.update(q)
+        data = self.configuration.data
+        site = self.model.site("grip_point").id
+        return Pose(data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy())
+
+    def solve(self, target: Pose, initial: np.ndarray, *, tolerance: float = 1e-3,
+              rotation_tolerance: float = 1e-2, max_iterations: int = 300, dt: float = 0.05) -> np.ndarray:
+        """Arm joint angles reaching ``target`` from ``initial``; raises IKError if out of reach."""
+        q = np.zeros(self.model.nq)
+        q[self.arm_qpos] = initial
+        self.configuration.update(q)
+        se3 = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation), target.position)
+        self.task.set_target(se3)
+        for _ in range(max_iterations):
+            error = self.task.compute_error(self.configuration)
+            if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:]) < rotation_tolerance:
+                return self.configuration.q[self.arm_qpos].copy()
+            velocity = mink.solve_ik(self.configuration, [self.task, self.posture_task], dt, solver="daqp",
+                                     damping=1e-3, limits=self.limits)
+            self.configuration.integrate_inplace(velocity, dt)
+        error = self.task.compute_error(self.configuration)
+        raise IKError(f"grip point cannot reach {np.round(target.position, 3).tolist()}: "
+                      f"residual {np.linalg.norm(error[:3]) * 1000:.1f} mm, {np.linalg.norm(error[3:]):.3f} rad")

@@ -1,0 +1,391 @@
+"""The simulated kitchen at run time: reset, 10 Hz control steps, sensors, camera, ground truth.
+
+One ``Kitchen`` holds one compiled model for one ingredient and amount (the body count is fixed
+at compile time); ``reset(seed)`` places the ingredient anew, so many trials share one model.
+Sensor timing follows the paper: force/torque and touch are sampled at 40 Hz and the 4 samples of
+each 100 ms control step averaged; joints and camera are read once per control step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from .config import WorldConfig
+from .geometry import quat_to_mat, mat_to_quat
+from .ingredients import Ingredient, Kind
+from .motions import StirSettings, stir_joint_targets
+from .scene import (
+    ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, HANDLE_HALF, LADLE_CUP_DEPTH, LADLE_CUP_RADIUS,
+    LADLE_HANDLE_BELOW_GRIP, TOOLS, TURNER_BLADE, KitchenLayout, build_spec, hanging_tool_position,
+    ingredient_extent, turner_blade_axes,
+)
+
+
+class WorldUnstableError(RuntimeError):
+    """The simulation produced NaN, an exploding body or a solver failure; results are invalid."""
+
+
+ACTION_SIZE = 8  # 6 arm joint targets (rad), gripper opening (m), grip strength (N)
+TOUCH_SENSORS = ("touch_left_upper", "touch_left_lower", "touch_right_upper", "touch_right_lower")
+
+
+@dataclass
+class Observation:
+    """What the robot senses at one 10 Hz step (the paper's modalities)."""
+
+    image: np.ndarray  # (H, W, 3) uint8, head camera
+    joints: np.ndarray  # (7,) 6 arm angles (rad) + gripper opening (m)
+    grip: np.ndarray  # (1,) grip strength in force (N), as commanded
+    force: np.ndarray  # (6,) wrist force (N) and torque (N m), mean of 4 samples at 40 Hz
+    tactile: np.ndarray  # (4,) touch points on the finger pads (N), mean of 4 samples
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {"image": self.image, "joints": self.joints, "grip": self.grip, "force": self.force, "tactile": self.tactile}
+
+
+@dataclass
+class GroundTruth:
+    """What a judge may know and the robot may not: tool states and where the ingredient is."""
+
+    held_tool: str | None  # the tool both finger pads touch, if any
+    tool_positions: dict[str, np.ndarray]
+    tool_on_rack: dict[str, bool]
+    ingredient_positions: np.ndarray  # (N, 3)
+    location_counts: dict[str, int]  # bodies in pot / bowl / ladle / turner / spilled / elsewhere
+    amount_per_body: float  # ml per particle, or 1 block
+    unit: str
+
+    def amount(self, location: str) -> float:
+        return self.location_counts.get(location, 0) * self.amount_per_body
+
+    def as_dict(self) -> dict:
+        return {
+            "held_tool": self.held_tool,
+            "tool_positions": {k: v.tolist() for k, v in self.tool_positions.items()},
+            "tool_on_rack": dict(self.tool_on_rack),
+            "location_counts": dict(self.location_counts),
+            "amount_per_body": self.amount_per_body,
+            "unit": self.unit,
+        }
+
+
+LOCATIONS = ("pot", "bowl", "ladle", "turner", "spatula", "spilled", "elsewhere")
+
+
+class Kitchen:
+    """The kitchen with one ingredient at one amount. Deterministic for a given reset seed."""
+
+    def __init__(self, ingredient: Ingredient, amount: float, config: WorldConfig = WorldConfig(),
+                 layout: KitchenLayout = KitchenLayout(), stir: StirSettings = StirSettings()) -> None:
+        if amount <= 0 or not math.isfinite(amount):
+            raise ValueError(f"amount must be positive, got {amount!r}")
+        self.ingredient = ingredient
+        self.amount = float(amount)
+        self.config = config
+        self.layout = layout
+        self.count = ingredient.count_for(amount, config.packing_fraction, config.particle_radius_scale)
+        self.model = build_spec(ingredient, self.count, config, layout).compile()
+        self.data = mujoco.MjData(self.model)
+        self._renderer: mujoco.Renderer | None = None
+        self.stir_targets = stir_joint_targets(layout, config.stir_steps, config.control_hz, stir)
+        self.home = self.stir_targets[0].copy()
+        m = self.model
+        self._arm_qpos = np.array([m.joint(n).qposadr[0] for n in ARM_JOINTS])
+        self._arm_dof = np.array([m.joint(n).dofadr[0] for n in ARM_JOINTS])
+        self._finger_qpos = np.array([m.joint(n).qposadr[0] for n in FINGER_JOINTS])
+        self._arm_act = np.array([m.actuator(f"{n}_servo").id for n in ARM_JOINTS])
+        self._finger_act = np.array([m.actuator(f"{n}_servo").id for n in FINGER_JOINTS])
+        self._force_adr = m.sensor("wrist_force").adr[0]
+        self._torque_adr = m.sensor("wrist_torque").adr[0]
+        self._touch_adr = np.array([m.sensor(n).adr[0] for n in TOUCH_SENSORS])
+        self._tool_body = {t: m.body(t).id for t in TOOLS}
+        self._tool_qpos = {t: m.joint(f"{t}_free").qposadr[0] for t in TOOLS}
+        self._tool_dof = {t: m.joint(f"{t}_free").dofadr[0] for t in TOOLS}
+        self._ingredient_body = np.array([m.body(f"ingredient_{i}").id for i in range(self.count)])
+        self._ingredient_qpos = np.array([m.joint(f"ingredient_{i}_free").qposadr[0] for i in range(self.count)])
+        self._free_dof = np.array([m.jnt_dofadr[j] for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE])
+        self._pad_geoms = (m.geom("pad_left").id, m.geom("pad_right").id)
+        self._tool_of_geom = np.full(m.ngeom, -1)
+        for index, tool in enumerate(TOOLS):
+            self._tool_of_geom[m.geom_bodyid == self._tool_body[tool]] = index
+        self._command = np.zeros(ACTION_SIZE)
+        self.steps = 0
+
+    # --- life cycle ------------------------------------------------------------------------
+
+    def reset(self, seed: int) -> Observation:
+        """Home pose, spatula in hand, ingredient dropped into the pot at a seeded position, settled."""
+        rng = np.random.default_rng(seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._arm_qpos] = self.home
+        grip_force = 25.0
+        self._command = np.concatenate([self.home, [0.0, grip_force]])
+        self._apply_command(self._command)
+        mujoco.mj_forward(m, d)
+        self.place_tool_in_hand("spatula")
+        for tool in ("ladle", "turner"):
+            self._set_free_pose(tool, hanging_tool_position(self.layout, tool), np.array([1.0, 0, 0, 0]))
+        self._place_ingredient(rng)
+        # Tighten the grip gradually while everything settles: a sudden squeeze shoots a light tool out.
+        gentle = self._command.copy()
+        gentle[7] = 1.0
+        settle = int(round(self.config.settle_seconds / m.opt.timestep))
+        self._advance(settle // 2, gentle, self._command)
+        self._advance(settle - settle // 2, self._command, self._command)
+        self.steps = 0
+        return self.observe(self._sample_sensors(), render=self.config.render)
+
+    def place_tool_in_hand(self, tool: str) -> None:
+        """Put ``tool`` between the open fingers at the grip point, aligned with the gripper.
+
+        Used at reset for the spatula (the robot starts holding it) and by tests that need a tool
+        already held; the fingers then close on it and only friction holds it from there on.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        site = m.site("grip_point").id
+        position = d.site_xpos[site].copy()
+        rotation = d.site_xmat[site].reshape(3, 3)
+        self._set_free_pose(tool, position, mat_to_quat(rotation))
+        d.qpos[self._finger_qpos] = HANDLE_HALF[1] - 0.0001
+        mujoco.mj_forward(m, d)
+
+    def remove_spatula(self) -> None:
+        """The gap between the two parts (not recorded): open the hand, take the spatula away."""
+        command = self._command.copy()
+        command[6] = FINGER_MAX_TRAVEL * 2
+        self._advance(int(round(0.3 / self.model.opt.timestep)), self._command, command)
+        self._command = command
+        self._set_free_pose("spatula", np.array(self.layout.spatula_parking), np.array([1.0, 0, 0, 0]))
+        mujoco.mj_forward(self.model, self.data)
+
+    # --- stepping ----------------------------------------------------------------------------
+
+    def step(self, action: np.ndarray) -> Observation:
+        """One 100 ms control step: targets ramp linearly from the last command to this one."""
+        action = np.asarray(action, dtype=float)
+        if action.shape != (ACTION_SIZE,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be {ACTION_SIZE} finite numbers, got shape {action.shape}")
+        target = self.clip_action(action)
+        samples = self._advance_sampled(self._command, target)
+        self._command = target
+        self.steps += 1
+        return self.observe(samples, render=self.config.render)
+
+    def clip_action(self, action: np.ndarray) -> np.ndarray:
+        low = np.concatenate([self.model.actuator_ctrlrange[self._arm_act, 0], [0.0, 0.0]])
+        high = np.concatenate([self.model.actuator_ctrlrange[self._arm_act, 1], [2 * FINGER_MAX_TRAVEL, self.config.max_grip_force]])
+        return np.clip(action, low, high)
+
+    def _apply_command(self, command: np.ndarray) -> None:
+        d, m = self.data, self.model
+        d.ctrl[self._arm_act] = command[:6]
+        d.ctrl[self._finger_act] = command[6] / 2
+        strength = float(command[7])
+        # Fingers open along +q, so squeezing is a negative force: grip strength caps that side.
+        m.actuator_forcerange[self._finger_act] = np.array([-strength, self.config.max_grip_force])
+
+    def _advance(self, n_steps: int, start: np.ndarray, end: np.ndarray) -> None:
+        for k in range(n_steps):
+            self._apply_command(start + (end - start) * (k + 1) / max(n_steps, 1))
+            mujoco.mj_step(self.model, self.data)
+        self._check_stable()
+
+    def _advance_sampled(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        per_sample = self.config.physics_steps_per_sample
+        n_samples = self.config.samples_per_control
+        total = per_sample * n_samples
+        samples = np.zeros((n_samples, 10))
+        k = 0
+        for s in range(n_samples):
+            for _ in range(per_sample):
+                k += 1
+                self._apply_command(start + (end - start) * k / total)
+                mujoco.mj_step(self.model, self.data)
+            samples[s] = self._read_contact_sensors()
+        self._check_stable()
+        return samples
+
+    def _read_contact_sensors(self) -> np.ndarray:
+        sd = self.data.sensordata
+        return np.concatenate([sd[self._force_adr:self._force_adr + 3], sd[self._torque_adr:self._torque_adr + 3],
+                               sd[self._touch_adr]])
+
+    def _sample_sensors(self) -> np.ndarray:
+        return self._read_contact_sensors()[None, :]
+
+    def _check_stable(self) -> None:
+        d = self.data
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise WorldUnstableError(f"simulation diverged (NaN) at t={d.time:.3f} s")
+        for warning in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL):
+            if d.warning[warning].number > 0:
+                raise WorldUnstableError(f"solver warning {warning.name} at t={d.time:.3f} s")
+        if len(self._free_dof):
+            linear = np.stack([d.qvel[self._free_dof + i] for i in range(3)], axis=1)
+            speed = np.linalg.norm(linear, axis=1)
+            worst = int(np.argmax(speed))
+            if speed[worst] > self.config.max_body_speed:
+                raise WorldUnstableError(f"a body moves at {speed[worst]:.1f} m/s at t={d.time:.3f} s (limit {self.config.max_body_speed})")
+
+    # --- sensing -----------------------------------------------------------------------------
+
+    def observe(self, samples: np.ndarray, render: bool) -> Observation:
+        mean = samples.mean(axis=0)
+        d = self.data
+        opening = float(np.sum(d.qpos[self._finger_qpos]))
+        image = self.render() if render else np.zeros((self.config.image_height, self.config.image_width, 3), np.uint8)
+        return Observation(
+            image=image,
+            joints=np.concatenate([d.qpos[self._arm_qpos], [opening]]).astype(np.float64),
+            grip=np.array([self._command[7]]),
+            force=mean[:6].astype(np.float64),
+            tactile=mean[6:].astype(np.float64),
+        )
+
+    def render(self) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.config.image_height, self.config.image_width)
+        self._renderer.update_scene(self.data, camera="head_camera")
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __del__(self) -> None:  # the OSMesa backend prints a traceback at exit otherwise
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # --- ground truth ------------------------------------------------------------------------
+
+    def held_tool(self) -> str | None:
+        """The tool touched by both finger pads at once."""
+        d = self.data
+        touching: list[set[int]] = [set(), set()]
+        for c in d.contact[: d.ncon]:
+            for pad_index, pad in enumerate(self._pad_geoms):
+                other = c.geom2 if c.geom1 == pad else c.geom1 if c.geom2 == pad else -1
+                if other >= 0 and self._tool_of_geom[other] >= 0:
+                    touching[pad_index].add(int(self._tool_of_geom[other]))
+        both = touching[0] & touching[1]
+        return TOOLS[min(both)] if both else None
+
+    def tool_pose(self, tool: str) -> tuple[np.ndarray, np.ndarray]:
+        body = self._tool_body[tool]
+        return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
+
+    def ingredient_positions(self) -> np.ndarray:
+        return self.data.xpos[self._ingredient_body].copy()
+
+    def classify_ingredient(self) -> np.ndarray:
+        """Location index (into ``LOCATIONS``) of every ingredient body, from geometry alone."""
+        positions = self.ingredient_positions()
+        lay = self.layout
+        extent = ingredient_extent(self.ingredient, self.config)
+        out = np.full(len(positions), LOCATIONS.index("elsewhere"))
+
+        def in_cylinder(centre, radius, bottom, top):
+            radial = np.hypot(positions[:, 0] - centre[0], positions[:, 1] - centre[1])
+            return (radial < radius) & (positions[:, 2] > bottom) & (positions[:, 2] < top)
+
+        pot = in_cylinder(lay.pot_center, lay.pot_radius, lay.pot_bottom_z - 0.01, lay.pot_bottom_z + lay.pot_height + 0.02)
+        bowl = in_cylinder(lay.bowl_center, lay.bowl_radius + lay.bowl_height * 0.25, lay.table_height - 0.01,
+                           lay.table_height + lay.bowl_height + 0.03)
+        ladle = self._in_ladle_cup(positions, extent)
+        turner = self._on_turner_blade(positions, extent)
+        spatula_pos, _ = self.tool_pose("spatula")
+        spilled = positions[:, 2] < lay.table_height + 2.5 * extent
+        out[spilled] = LOCATIONS.index("spilled")
+        out[pot] = LOCATIONS.index("pot")
+        out[bowl] = LOCATIONS.index("bowl")
+        out[turner] = LOCATIONS.index("turner")
+        out[ladle] = LOCATIONS.index("ladle")
+        return out
+
+    def _in_ladle_cup(self, positions: np.ndarray, extent: float) -> np.ndarray:
+        origin, rot = self.tool_pose("ladle")
+        local = (positions - origin) @ rot  # into the tool frame
+        # the cup frame: bottom centre behind the handle, opening along tool +x
+        cup_centre = np.array([-HANDLE_HALF[0] - 0.002, 0.0, -LADLE_HANDLE_BELOW_GRIP - LADLE_CUP_RADIUS])
+        rel = local - cup_centre
+        radial = np.hypot(rel[:, 1], rel[:, 2])
+        return (rel[:, 0] > -0.005) & (rel[:, 0] < LADLE_CUP_DEPTH + extent) & (radial < LADLE_CUP_RADIUS + 0.01)
+
+    def _on_turner_blade(self, positions: np.ndarray, extent: float) -> np.ndarray:
+        origin, rot = self.tool_pose("turner")
+        local = (positions - origin) @ rot
+        along, normal = turner_blade_axes()
+        rel = local - np.array([0.0, 0.0, -0.15])
+        s = rel @ along
+        height = rel @ normal
+        return (s > -0.01) & (s < TURNER_BLADE[0] + 0.01) & (np.abs(rel[:, 1]) < TURNER_BLADE[1] / 2 + 0.01) & \
+            (height > -0.005) & (height < 2 * extent + 0.02)
+
+    def ground_truth(self) -> GroundTruth:
+        locations = self.classify_ingredient()
+        counts = {name: int(np.sum(locations == i)) for i, name in enumerate(LOCATIONS)}
+        on_rack = {}
+        positions = {}
+        for tool in TOOLS:
+            pos, _ = self.tool_pose(tool)
+            positions[tool] = pos
+            on_rack[tool] = bool(np.linalg.norm(pos - hanging_tool_position(self.layout, tool)) < 0.02) if tool != "spatula" else False
+        per_body = 1.0 if self.ingredient.kind is Kind.BLOCK else self.ingredient.parcel_volume_ml(
+            self.config.packing_fraction, self.config.particle_radius_scale)
+        return GroundTruth(self.held_tool(), positions, on_rack, self.ingredient_positions(), counts, per_body,
+                           self.ingredient.kind.amount_unit)
+
+    # --- placement ---------------------------------------------------------------------------
+
+    def _set_free_pose(self, tool_or_body: str, position: np.ndarray, quat: np.ndarray) -> None:
+        adr = self._tool_qpos[tool_or_body]
+        self.data.qpos[adr:adr + 3] = position
+        self.data.qpos[adr + 3:adr + 7] = quat
+        dof = self._tool_dof[tool_or_body]
+        self.data.qvel[dof:dof + 6] = 0.0
+
+    def _place_ingredient(self, rng: np.random.Generator) -> None:
+        """Drop the ingredient into the pot: a jittered lattice for particles, seeded pose for blocks."""
+        lay = self.layout
+        cx, cy = lay.pot_center
+        d = self.data
+        if self.ingredient.kind.is_particles:
+            radius = self.ingredient.particle_radius * self.config.particle_radius_scale
+            spacing = 2.0 * radius * 1.06
+            usable = lay.pot_radius - radius - 0.002
+            grid = np.arange(-usable, usable + 1e-9, spacing)
+            layer = [(x, y) for x in grid for y in grid if math.hypot(x, y) <= usable]
+            offset = rng.uniform(-0.5, 0.5, size=2) * spacing * 0.5
+            rng.shuffle(layer)
+            for index in range(self.count):
+                level, slot = divmod(index, len(layer))
+                x, y = layer[slot]
+                jitter = rng.uniform(-0.02, 0.02, size=2) * spacing
+                pos = np.array([cx + x + offset[0] * 0 + jitter[0], cy + y + jitter[1],
+                                lay.pot_bottom_z + radius + 0.002 + level * spacing])
+                adr = self._ingredient_qpos[index]
+                d.qpos[adr:adr + 3] = pos
+                d.qpos[adr + 3:adr + 7] = [1, 0, 0, 0]
+        else:
+            half_diag = float(np.linalg.norm(self.ingredient.block_size[:2]) / 2)
+            room = max(lay.pot_radius - half_diag - 0.004, 0.0)
+            for index in range(self.count):
+                radius = room * math.sqrt(rng.uniform(0.0, 1.0))
+                angle = rng.uniform(0.0, 2 * math.pi)
+                yaw = rng.uniform(-math.pi, math.pi)
+                pos = np.array([cx + radius * math.cos(angle), cy + radius * math.sin(angle),
+                                lay.pot_bottom_z + self.ingredient.block_size[2] / 2 + 0.003 + index * (self.ingredient.block_size[2] + 0.01)])
+                quat = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+                adr = self._ingredient_qpos[index]
+                d.qpos[adr:adr + 3] = pos
+                d.qpos[adr + 3:adr + 7] = quat
+        mujoco.mj_forward(self.model, d)

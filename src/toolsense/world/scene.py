@@ -1,0 +1,476 @@
+"""The kitchen, built in code with MjSpec: table, pot, bowl, tool rack, tools, arm, camera, ingredient.
+
+Frame: x points away from the robot, y to its left, z up; metres, kilograms, seconds.
+
+Contact groups are bit masks (``contype``/``conaffinity``): fixtures touch items only, the robot
+touches items only (so the arm never collides with itself and the wrist force/torque sensor reads
+the load, not the arm), and items (tools, ingredient) touch everything. Tools are free bodies, not
+children of the gripper, so they are held by friction alone and no parent-child filtering hides
+the pad contacts. Ingredient geoms carry the highest contact ``priority`` so their own friction,
+softness and contact model decide every contact they make (MuJoCo would otherwise take the max of
+the two frictions and make milk grip the pot).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .config import WorldConfig
+from .geometry import look_at_xyaxes, quat_axis_angle, quat_mul
+from .ingredients import Ingredient
+
+FIXTURE, ITEM, ROBOT = 1, 2, 4
+
+ARM_JOINTS = tuple(f"rarm_joint{i}" for i in range(6))
+FINGER_JOINTS = ("finger_left", "finger_right")
+TOOLS = ("ladle", "turner", "spatula")
+
+# Nextage Open right arm: joint offsets from the parent joint (m) and axes, from its published
+# kinematics; joint ranges rounded from its data sheet (rad).
+NEXTAGE_CHEST_HEIGHT = 0.267
+NEXTAGE_ARM = (
+    # name, offset from parent, axis, range, armature, position gain, damping gain
+    ("rarm_joint0", (0.04, -0.135, 0.1015), (0, 0, 1), (-1.53, 1.53), 0.10, 600.0, 60.0),
+    ("rarm_joint1", (0.0, 0.0, 0.066), (0, 1, 0), (-2.44, 1.05), 0.10, 600.0, 60.0),
+    ("rarm_joint2", (0.0, -0.095, -0.25), (0, 1, 0), (-2.75, 1.0), 0.08, 400.0, 40.0),
+    ("rarm_joint3", (0.1805, 0.0, -0.03), (1, 0, 0), (-2.87, 2.87), 0.03, 150.0, 12.0),
+    ("rarm_joint4", (0.1495, 0.0, 0.0), (0, 1, 0), (-1.75, 1.75), 0.03, 150.0, 12.0),
+    ("rarm_joint5", (0.0, 0.0, -0.1335), (0, 0, 1), (-2.84, 2.84), 0.02, 100.0, 8.0),
+)
+NEXTAGE_LINK_RADII = (0.05, 0.045, 0.04, 0.035, 0.03, 0.03)
+NEXTAGE_LINK_MASSES = (1.2, 1.6, 1.2, 0.9, 0.6, 0.4)
+
+
+@dataclass(frozen=True)
+class KitchenLayout:
+    """Where things stand. Fixed for every trial, as in the paper (the rack never moves)."""
+
+    table_height: float = 0.70
+    table_center: tuple[float, float] = (0.45, -0.05)
+    table_half: tuple[float, float] = (0.32, 0.55)
+    waist_height: float = 0.88
+    pot_center: tuple[float, float] = (0.43, -0.08)
+    pot_radius: float = 0.09
+    pot_height: float = 0.08
+    bowl_center: tuple[float, float] = (0.40, 0.16)
+    bowl_radius: float = 0.08
+    bowl_height: float = 0.05
+    rack_x: float = 0.42
+    rack_y: tuple[float, float] = (-0.26, -0.50)
+    rack_bar_height: float = 0.38  # above the table
+    ladle_hang_y: float = -0.31
+    turner_hang_y: float = -0.43
+    spatula_parking: tuple[float, float, float] = (0.0, -0.65, 0.05)
+    head_eye: tuple[float, float, float] = (0.09, -0.035, 0.0)  # right eye, from the head joint
+    camera_target: tuple[float, float, float] = (0.44, -0.02, 0.0)  # on the table surface
+    camera_fovy: float = 58.0
+
+    def hang_y(self, tool: str) -> float:
+        return {"ladle": self.ladle_hang_y, "turner": self.turner_hang_y}[tool]
+
+    @property
+    def pot_bottom_z(self) -> float:
+        return self.table_height + 0.006
+
+    @property
+    def bar_z(self) -> float:
+        return self.table_height + self.rack_bar_height
+
+    @property
+    def head_position(self) -> np.ndarray:
+        chest = np.array([0.0, 0.0, self.waist_height + NEXTAGE_CHEST_HEIGHT])
+        return chest + np.array([0.0, 0.0, 0.302 + 0.066]) + np.array(self.head_eye)
+
+
+# --- geometry helpers ------------------------------------------------------------------------
+
+def _geom(body: mujoco.MjsBody, kind: mujoco.mjtGeom, size, pos=(0, 0, 0), quat=(1, 0, 0, 0),
+          rgba=(0.7, 0.7, 0.7, 1), group: tuple[int, int] = (FIXTURE, ITEM), name: str = "",
+          friction=(0.6, 0.005, 0.0001), mass: float | None = None, condim: int = 3,
+          priority: int = 0) -> mujoco.MjsGeom:
+    geom = body.add_geom()
+    if name:
+        geom.name = name
+    geom.type = kind
+    size = list(size) + [0.0] * (3 - len(size))
+    geom.size = size
+    geom.pos = list(pos)
+    geom.quat = list(quat)
+    geom.rgba = list(rgba)
+    geom.contype, geom.conaffinity = group
+    geom.friction = list(friction)
+    geom.condim = condim
+    geom.priority = priority
+    if mass is not None:
+        geom.mass = mass
+    return geom
+
+
+def _round_container(body: mujoco.MjsBody, prefix: str, radius: float, height: float, *,
+                     thickness: float, segments: int, flare: float, rgba, group, mass_total: float | None,
+                     friction=(0.6, 0.005, 0.0001), bottom_thickness: float | None = None,
+                     frame_quat: np.ndarray | None = None, frame_pos=(0.0, 0.0, 0.0)) -> None:
+    """A round open container made of convex pieces: a disc bottom and a ring of wall boxes.
+
+    Convex pieces because MuJoCo collides convex hulls: a single mesh pot would be a solid lump.
+    ``flare`` tilts the walls outward (rad). The container's own frame has its opening along +z
+    with the bottom's top face at z = 0; ``frame_quat``/``frame_pos`` place that frame in ``body``.
+    """
+    frame_quat = np.array([1.0, 0, 0, 0]) if frame_quat is None else np.asarray(frame_quat, float)
+    frame_pos = np.asarray(frame_pos, float)
+    from .geometry import quat_to_mat
+
+    rot = quat_to_mat(frame_quat)
+    bottom_half = (bottom_thickness or thickness) / 2
+    piece_mass = None if mass_total is None else mass_total / (segments + 1)
+    _geom(body, mujoco.mjtGeom.mjGEOM_CYLINDER, (radius + thickness, bottom_half),
+          pos=frame_pos + rot @ np.array([0, 0, -bottom_half]), quat=frame_quat,
+          rgba=rgba, group=group, name=f"{prefix}_bottom", friction=friction, mass=piece_mass)
+    half_width = (radius + thickness) * math.tan(math.pi / segments) * 1.04
+    slant_height = height / math.cos(flare)
+    for k in range(segments):
+        angle = 2 * math.pi * k / segments
+        radial = np.array([math.cos(angle), math.sin(angle), 0.0])
+        # wall centre: pushed out by half the thickness plus the flare's offset at mid-height
+        centre = radial * (radius + thickness / 2 + 0.5 * height * math.tan(flare)) + np.array([0, 0, height / 2])
+        q_yaw = quat_axis_angle((0, 0, 1), angle)
+        q_flare = quat_axis_angle((0, 1, 0), flare)  # tilt outward about the tangential axis
+        q_local = quat_mul(q_yaw, q_flare)
+        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (thickness / 2, half_width + 0.5 * height * math.tan(flare) * math.tan(math.pi / segments), slant_height / 2),
+              pos=frame_pos + rot @ centre, quat=quat_mul(frame_quat, q_local), rgba=rgba, group=group,
+              name=f"{prefix}_wall{k}", friction=friction, mass=piece_mass)
+
+
+# --- fixtures --------------------------------------------------------------------------------
+
+POT_RGBA = (0.55, 0.40, 0.26, 1.0)  # a brown pot: croissant and roasted bran are hard to see on it
+
+
+def _add_fixtures(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
+    world = spec.worldbody
+    _geom(world, mujoco.mjtGeom.mjGEOM_PLANE, (2, 2, 0.1), rgba=(0.35, 0.35, 0.38, 1), name="floor")
+    tx, ty = layout.table_center
+    hx, hy = layout.table_half
+    _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (hx, hy, 0.02), pos=(tx, ty, layout.table_height - 0.02),
+          rgba=(0.85, 0.85, 0.82, 1), name="table")
+
+    pot = world.add_body(name="pot", pos=[*layout.pot_center, layout.pot_bottom_z])
+    _round_container(pot, "pot", layout.pot_radius, layout.pot_height, thickness=0.008, segments=20,
+                     flare=0.0, rgba=POT_RGBA, group=(FIXTURE, ITEM), mass_total=None,
+                     bottom_thickness=0.012, friction=(0.5, 0.005, 0.0001))
+    bowl = world.add_body(name="bowl", pos=[*layout.bowl_center, layout.table_height + 0.004])
+    _round_container(bowl, "bowl", layout.bowl_radius, layout.bowl_height, thickness=0.006, segments=16,
+                     flare=0.25, rgba=(0.92, 0.92, 0.95, 1), group=(FIXTURE, ITEM), mass_total=None,
+                     bottom_thickness=0.008)
+
+    rack = world.add_body(name="rack", pos=[layout.rack_x, 0.0, layout.table_height])
+    y0, y1 = layout.rack_y
+    for y, name in ((y0, "rack_post_left"), (y1, "rack_post_right")):
+        _geom(rack, mujoco.mjtGeom.mjGEOM_BOX, (0.01, 0.01, layout.rack_bar_height / 2),
+              pos=(0.016, y, layout.rack_bar_height / 2), rgba=(0.3, 0.3, 0.32, 1), name=name)
+    bar_centre_y = (y0 + y1) / 2
+    _geom(rack, mujoco.mjtGeom.mjGEOM_CAPSULE, (0.006, abs(y1 - y0) / 2),
+          pos=(0.016, bar_centre_y, layout.rack_bar_height), quat=quat_axis_angle((1, 0, 0), math.pi / 2),
+          rgba=(0.3, 0.3, 0.32, 1), name="rack_bar", friction=(0.4, 0.005, 0.0001))
+
+    spec.worldbody.add_light(pos=[0.3, 0.0, 2.2], dir=[0.1, 0.0, -1.0], diffuse=[0.75, 0.75, 0.75], castshadow=False)
+
+
+# --- tools -------------------------------------------------------------------------------------
+# Tool frame: origin at the grasp point on the handle, handle along +z (grip end up), as the tool
+# hangs on the rack. Handles are round (capsules, 14 mm across): a flat box squeezed between flat
+# pads gets corner contacts whose tilted normals squirt it out of the grip.
+
+HANDLE_RADIUS = 0.007
+HANDLE_HALF = (HANDLE_RADIUS, HANDLE_RADIUS)
+TOOL_GRIP_FRICTION = (1.0, 0.01, 0.0001)
+LADLE_CUP_RADIUS = 0.035
+LADLE_CUP_DEPTH = 0.032
+LADLE_HANDLE_BELOW_GRIP = 0.17
+TURNER_ELEVATION = math.radians(35.0)  # handle elevation at which the blade lies flat
+TURNER_BLADE = (0.095, 0.092)  # length along the blade, width across (m)
+TURNER_SLATS = 4
+TURNER_SLOT_WIDTH = 0.024  # wider than any grain parcel: grains and liquid fall through
+
+
+def _tool_body(spec: mujoco.MjSpec, name: str, pos, quat=(1, 0, 0, 0)) -> mujoco.MjsBody:
+    body = spec.worldbody.add_body(name=name, pos=list(pos), quat=list(quat))
+    joint = body.add_freejoint()
+    joint.name = f"{name}_free"
+    return body
+
+
+def _handle_and_hook(body: mujoco.MjsBody, name: str, below: float, above: float, rgba, mass: float) -> None:
+    item = (ITEM, FIXTURE | ITEM | ROBOT)
+    length = below + above
+    _geom(body, mujoco.mjtGeom.mjGEOM_CAPSULE, (HANDLE_RADIUS, length / 2 - HANDLE_RADIUS), pos=(0, 0, (above - below) / 2),
+          rgba=rgba, group=item, name=f"{name}_handle", friction=TOOL_GRIP_FRICTION, mass=mass, condim=4)
+    # The hook: a top plate over the rack bar and a tip behind it, so the tool hangs on the bar
+    # and comes off only when lifted.
+    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.018, HANDLE_HALF[1], 0.003), pos=(0.014, 0, above + 0.003),
+          rgba=rgba, group=item, name=f"{name}_hook_top", mass=0.005)
+    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.003, HANDLE_HALF[1], 0.008), pos=(0.029, 0, above - 0.005),
+          rgba=rgba, group=item, name=f"{name}_hook_tip", mass=0.003)
+
+
+HOOK_ABOVE_GRIP = 0.07
+# rack bar centre relative to the tool frame when the tool hangs
+HOOK_BAR_OFFSET = np.array([0.016, 0.0, HOOK_ABOVE_GRIP - 0.0062])
+
+
+def _add_ladle(spec: mujoco.MjSpec, pos) -> None:
+    body = _tool_body(spec, "ladle", pos)
+    rgba = (0.75, 0.77, 0.8, 1)
+    _handle_and_hook(body, "ladle", LADLE_HANDLE_BELOW_GRIP, HOOK_ABOVE_GRIP, rgba, mass=0.05)
+    # Cup opening faces +x while hanging, so with the handle tilted back toward the robot the cup
+    # is in front and opens upward.
+    cup_quat = quat_axis_angle((0, 1, 0), math.pi / 2)
+    cup_pos = (-HANDLE_HALF[0] - 0.002, 0.0, -LADLE_HANDLE_BELOW_GRIP - LADLE_CUP_RADIUS)
+    _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=0.003, segments=12,
+                     flare=0.2, rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), mass_total=0.07,
+                     frame_quat=cup_quat, frame_pos=cup_pos, friction=(0.5, 0.005, 0.0001))
+
+
+def turner_blade_axes() -> tuple[np.ndarray, np.ndarray]:
+    """(along-blade direction, blade normal) in the tool frame."""
+    beta = TURNER_ELEVATION
+    return np.array([math.sin(beta), 0.0, -math.cos(beta)]), np.array([math.cos(beta), 0.0, math.sin(beta)])
+
+
+def _add_turner(spec: mujoco.MjSpec, pos) -> None:
+    body = _tool_body(spec, "turner", pos)
+    rgba = (0.2, 0.2, 0.22, 1)
+    below = 0.15
+    _handle_and_hook(body, "turner", below, HOOK_ABOVE_GRIP, rgba, mass=0.045)
+    along, normal = turner_blade_axes()
+    start = np.array([0.0, 0.0, -below])
+    length, width = TURNER_BLADE
+    slat_width = (width - (TURNER_SLATS - 1) * TURNER_SLOT_WIDTH) / TURNER_SLATS
+    rot = np.column_stack([along, np.array([0.0, 1.0, 0.0]), normal])  # slat frame: x along, z normal
+    from .geometry import mat_to_quat
+
+    slat_quat = mat_to_quat(rot)
+    for k in range(TURNER_SLATS):
+        y = -width / 2 + slat_width / 2 + k * (slat_width + TURNER_SLOT_WIDTH)
+        centre = start + along * (length / 2) + np.array([0.0, y, 0.0])
+        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (length / 2, slat_width / 2, 0.0012), pos=centre, quat=slat_quat,
+              rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), name=f"turner_slat{k}", mass=0.012,
+              friction=(0.5, 0.005, 0.0001))
+    # the crossbar joining the slats to the handle
+    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=start + along * 0.006, quat=slat_quat,
+          rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), name="turner_neck", mass=0.01)
+
+
+SPATULA_BLADE_HALF = (0.028, 0.0025, 0.035)
+SPATULA_HANDLE_BELOW_GRIP = 0.16
+SPATULA_ABOVE_GRIP = 0.025  # stops short of the palm: the hand holds it from above
+
+
+def _add_spatula(spec: mujoco.MjSpec, pos) -> None:
+    """The wooden stirring spatula: a flat blade in the x-z plane, so moving along y pushes grain."""
+    body = _tool_body(spec, "spatula", pos)
+    rgba = (0.78, 0.62, 0.4, 1)
+    item = (ITEM, FIXTURE | ITEM | ROBOT)
+    _geom(body, mujoco.mjtGeom.mjGEOM_CAPSULE, (HANDLE_RADIUS, (SPATULA_HANDLE_BELOW_GRIP + SPATULA_ABOVE_GRIP) / 2 - HANDLE_RADIUS),
+          pos=(0, 0, (SPATULA_ABOVE_GRIP - SPATULA_HANDLE_BELOW_GRIP) / 2), rgba=rgba, group=item, name="spatula_handle",
+          friction=TOOL_GRIP_FRICTION, mass=0.03, condim=4)
+    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, SPATULA_BLADE_HALF,
+          pos=(0, 0, -SPATULA_HANDLE_BELOW_GRIP - SPATULA_BLADE_HALF[2]), rgba=rgba, group=item,
+          name="spatula_blade", mass=0.03)
+
+
+def hanging_tool_position(layout: KitchenLayout, tool: str) -> np.ndarray:
+    """Tool-frame origin (grasp point) when the tool hangs on its rack place."""
+    bar = np.array([layout.rack_x + 0.016, layout.hang_y(tool), layout.bar_z])
+    return bar - HOOK_BAR_OFFSET
+
+
+# --- robot -------------------------------------------------------------------------------------
+
+GRIPPER_OFFSET = 0.03  # flange plate below the last joint
+FINGER_HALF = (0.012, 0.006, 0.035)
+FINGER_MAX_TRAVEL = 0.045
+PAD_FRICTION = (1.2, 0.02, 0.0001)
+FINGER_GAIN = 6000.0
+FINGER_DAMPING = 150.0  # a squeeze of 25 N closes at ~0.17 m/s, as a geared gripper would
+# Rubber pads: about 0.7 mm of give at 40 N. Measured stable across grip strengths 3-40 N with
+# impratio 3; a stiffer contact (timeconst at 2 x timestep) makes the handle chatter and squirt out.
+PAD_SOLREF = (0.01, 1.0)
+PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+
+
+def _add_robot(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
+    robot_geom = (ROBOT, ITEM)
+    waist = spec.worldbody.add_body(name="waist", pos=[0, 0, layout.waist_height])
+    _geom(waist, mujoco.mjtGeom.mjGEOM_BOX, (0.12, 0.16, 0.2), pos=(-0.06, 0, 0.1),
+          rgba=(0.92, 0.92, 0.9, 1), group=(0, 0), name="torso")
+    chest = waist.add_body(name="chest", pos=[0, 0, NEXTAGE_CHEST_HEIGHT])
+    _geom(chest, mujoco.mjtGeom.mjGEOM_BOX, (0.06, 0.07, 0.06), pos=(0, 0, 0.36), rgba=(0.92, 0.92, 0.9, 1),
+          group=(0, 0), name="head")
+    eye = layout.head_position - np.array([0.0, 0.0, layout.waist_height + NEXTAGE_CHEST_HEIGHT])
+    target = np.array([layout.camera_target[0], layout.camera_target[1], layout.table_height + layout.camera_target[2]])
+    camera = chest.add_camera(name="head_camera", pos=list(eye))
+    camera.fovy = layout.camera_fovy
+    xyaxes = look_at_xyaxes(layout.head_position, target)
+    # MjSpec cameras take orientation through `alt`; xyaxes is the readable form of a look-at.
+    camera.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+    camera.alt.xyaxes = list(xyaxes)
+
+    parent = chest
+    for index, (name, offset, axis, limits, armature, kp, kv) in enumerate(NEXTAGE_ARM):
+        link = parent.add_body(name=f"rarm_link{index}", pos=list(offset))
+        link.gravcomp = 1.0
+        joint = link.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(axis))
+        joint.range = list(limits)
+        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.armature = armature
+        joint.damping = [0.5, 0.0, 0.0]
+        link.mass = NEXTAGE_LINK_MASSES[index]
+        link.explicitinertial = True
+        link.inertia = [0.004, 0.004, 0.004]
+        link.ipos = [0, 0, 0]
+        actuator = spec.add_actuator(name=f"{name}_servo", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        actuator.set_to_position(kp=kp, kv=kv)
+        actuator.ctrlrange = list(limits)
+        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        if index + 1 < len(NEXTAGE_ARM):
+            child_offset = np.array(NEXTAGE_ARM[index + 1][1])
+            if np.linalg.norm(child_offset) > 1e-6:
+                _geom(link, mujoco.mjtGeom.mjGEOM_CAPSULE, (NEXTAGE_LINK_RADII[index + 1] * 0.8, 0, 0),
+                      rgba=(0.92, 0.92, 0.9, 1), group=robot_geom, name=f"rarm_link{index}_shell")
+                link.geoms[-1].fromto = [0, 0, 0, *child_offset.tolist()]
+        parent = link
+
+    gripper = parent.add_body(name="gripper", pos=[0, 0, -GRIPPER_OFFSET])
+    gripper.add_site(name="wrist_ft", pos=[0, 0, 0], size=[0.01, 0.01, 0.01])
+    _geom(gripper, mujoco.mjtGeom.mjGEOM_BOX, (0.022, 0.055, 0.014), pos=(0, 0, -0.014),
+          rgba=(0.25, 0.25, 0.28, 1), group=robot_geom, name="palm", mass=0.35)
+    finger_z = -0.028 - FINGER_HALF[2]
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        finger = gripper.add_body(name=f"finger_{side}", pos=[0, sign * FINGER_HALF[1], finger_z])
+        joint = finger.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, sign, 0])
+        joint.range = [0.0, FINGER_MAX_TRAVEL]
+        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.armature = 0.02
+        joint.damping = [2.0, 0.0, 0.0]
+        pad = _geom(finger, mujoco.mjtGeom.mjGEOM_BOX, FINGER_HALF, rgba=(0.15, 0.15, 0.17, 1), group=robot_geom,
+                    name=f"pad_{side}", friction=PAD_FRICTION, mass=0.06, condim=4, priority=1)
+        pad.solref = list(PAD_SOLREF)
+        pad.solimp = list(PAD_SOLIMP)
+        # two touch points per pad (upper and lower half of its inner face)
+        for level, z in (("upper", FINGER_HALF[2] / 2), ("lower", -FINGER_HALF[2] / 2)):
+            finger.add_site(name=f"touch_{side}_{level}", pos=[0, -sign * FINGER_HALF[1], z],
+                            size=[FINGER_HALF[0] + 0.001, 0.003, FINGER_HALF[2] / 2], type=mujoco.mjtGeom.mjGEOM_BOX)
+        actuator = spec.add_actuator(name=f"finger_{side}_servo", target=f"finger_{side}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        actuator.set_to_position(kp=FINGER_GAIN, kv=FINGER_DAMPING)
+        actuator.ctrlrange = [0.0, FINGER_MAX_TRAVEL]
+        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        # The grip strength command sets this limit at run time: the most the finger can push.
+        actuator.forcerange = [-40.0, 40.0]
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    gripper.add_site(name="grip_point", pos=[0, 0, finger_z], size=[0.004, 0.004, 0.004])
+    # A parallel gripper's fingers are geared together: without this coupling the pair of
+    # force-capped fingers could drift sideways together with the handle between them.
+    coupling = spec.add_equality(name="finger_coupling", type=mujoco.mjtEq.mjEQ_JOINT)
+    coupling.name1, coupling.name2 = "finger_left", "finger_right"
+    coupling.objtype = mujoco.mjtObj.mjOBJ_JOINT
+    coupling.data = [0.0, 1.0] + [0.0] * 10  # q_left = 0 + 1 * q_right
+
+    spec.add_sensor(name="wrist_force", type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="wrist_ft")
+    spec.add_sensor(name="wrist_torque", type=mujoco.mjtSensor.mjSENS_TORQUE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="wrist_ft")
+    for side in ("left", "right"):
+        for level in ("upper", "lower"):
+            spec.add_sensor(name=f"touch_{side}_{level}", type=mujoco.mjtSensor.mjSENS_TOUCH,
+                            objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"touch_{side}_{level}")
+
+
+# --- ingredient --------------------------------------------------------------------------------
+
+def _contact_softness(stiffness: float, timestep: float) -> tuple[list[float], list[float]]:
+    """solref/solimp for a stiffness in (0, 1]: softer bodies sink in further and push back slower.
+
+    The stiffest contact MuJoCo resolves has a time constant of two timesteps; stiffness 1 maps
+    there and softer materials scale up from it, so the catalogue's order survives any timestep.
+    """
+    timeconst = min(0.08, 2.0 * timestep / stiffness)
+    width = 0.001 + 0.012 * (1.0 - stiffness)
+    return [timeconst, 1.0], [0.9, 0.95, width, 0.5, 2.0]
+
+
+def _add_ingredient(spec: mujoco.MjSpec, ingredient: Ingredient, count: int, config: WorldConfig) -> None:
+    rgba = (*ingredient.color, 1.0)
+    friction = (ingredient.friction, 0.005 if ingredient.friction > 0 else 0.0, 0.0001 if ingredient.friction > 0 else 0.0)
+    solref, solimp = _contact_softness(ingredient.stiffness, config.timestep)
+    group = (ITEM, FIXTURE | ITEM | ROBOT)
+    for index in range(count):
+        body = spec.worldbody.add_body(name=f"ingredient_{index}", pos=[0, 0, 2.0 + 0.1 * index])
+        joint = body.add_freejoint()
+        joint.name = f"ingredient_{index}_free"
+        if ingredient.kind.is_particles:
+            radius = ingredient.particle_radius * config.particle_radius_scale
+            geom = _geom(body, mujoco.mjtGeom.mjGEOM_SPHERE, (radius,), rgba=rgba, group=group,
+                         name=f"ingredient_{index}_geom", friction=friction, condim=ingredient.condim,
+                         priority=2, mass=ingredient.particle_mass(config.packing_fraction, config.particle_radius_scale))
+        else:
+            sx, sy, sz = (s / 2 for s in ingredient.block_size)
+            lying = quat_axis_angle((0, 1, 0), math.pi / 2)  # round shapes lie along x
+            if ingredient.shape == "box":
+                kind, size, quat = mujoco.mjtGeom.mjGEOM_BOX, (sx, sy, sz), (1, 0, 0, 0)
+            elif ingredient.shape == "ellipsoid":
+                kind, size, quat = mujoco.mjtGeom.mjGEOM_ELLIPSOID, (sx, sy, sz), (1, 0, 0, 0)
+            elif ingredient.shape == "cylinder":
+                kind, size, quat = mujoco.mjtGeom.mjGEOM_CYLINDER, ((sy + sz) / 2, sx), lying
+            else:
+                radius = (sy + sz) / 2
+                kind, size, quat = mujoco.mjtGeom.mjGEOM_CAPSULE, (radius, max(sx - radius, 0.001)), lying
+            geom = _geom(body, kind, size, quat=quat, rgba=rgba, group=group, name=f"ingredient_{index}_geom",
+                         friction=friction, condim=ingredient.condim, priority=2, mass=ingredient.block_mass)
+        geom.solref = solref
+        geom.solimp = solimp
+
+
+def ingredient_extent(ingredient: Ingredient, config: WorldConfig) -> float:
+    """Radius of the smallest sphere around one ingredient body."""
+    if ingredient.kind.is_particles:
+        return ingredient.particle_radius * config.particle_radius_scale
+    return float(np.linalg.norm(ingredient.block_size) / 2)
+
+
+# --- the whole scene ---------------------------------------------------------------------------
+
+def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: KitchenLayout) -> mujoco.MjSpec:
+    """The kitchen with ``count`` bodies of ``ingredient``; positions are set per seed at reset."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "toolsense_kitchen"
+    option = spec.option
+    option.timestep = config.timestep
+    option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    option.solver = getattr(mujoco.mjtSolver, f"mjSOL_{config.solver.upper()}")
+    option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    option.iterations = config.solver_iterations
+    option.tolerance = config.solver_tolerance
+    option.impratio = config.impratio
+    spec.compiler.degree = False
+    # CPU rendering: no shadows, no multisampling, coarse spheres, an offscreen buffer of image size.
+    quality = spec.visual.quality
+    quality.shadowsize = 0
+    quality.offsamples = 0
+    quality.numslices = 8
+    quality.numstacks = 4
+    spec.visual.global_.offwidth = config.image_width
+    spec.visual.global_.offheight = config.image_height
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
+
+    _add_fixtures(spec, layout)
+    _add_robot(spec, layout)
+    for tool in ("ladle", "turner"):
+        add = _add_ladle if tool == "ladle" else _add_turner
+        add(spec, hanging_tool_position(layout, tool))
+    _add_spatula(spec, layout.spatula_parking)
+    _add_ingredient(spec, ingredient, count, config)
+    return spec
