@@ -34,6 +34,9 @@ class WorldConfig:
     solver: str = "PGS"
     solver_iterations: int = 20
     solver_tolerance: float = 1e-6
+    # Friction-only post-pass: without it soft contacts let a held handle creep ~2 cm over a
+    # 14 s stir; 3 passes cut that to a few mm at no measurable cost.
+    noslip_iterations: int = 3
     impratio: float = 3.0
     control_hz: float = 10.0
     sensor_hz: float = 40.0
@@ -66,6 +69,8 @@ class WorldConfig:
                 raise WorldConfigError(f"world config: field {name!r}: expected a positive integer, got {value!r}")
         if not 0.3 <= self.packing_fraction <= 0.74:
             raise WorldConfigError(f"world config: field 'packing_fraction': {self.packing_fraction!r} outside [0.3, 0.74]")
+        if not isinstance(self.noslip_iterations, int) or self.noslip_iterations < 0:
+            raise WorldConfigError(f"world config: field 'noslip_iterations': expected an integer >= 0, got {self.noslip_iterations!r}")
         if self.solver not in ("PGS", "CG", "Newton"):
             raise WorldConfigError(f"world config: field 'solver': expected PGS, CG or Newton, got {self.solver!r}")
         if self.settle_seconds < 0:

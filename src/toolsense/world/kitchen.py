@@ -123,7 +123,7 @@ class Kitchen:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[self._arm_qpos] = self.home
-        grip_force = 25.0
+        grip_force = 40.0
         self._command = np.concatenate([self.home, [0.0, grip_force]])
         self._apply_command(self._command)
         mujoco.mj_forward(m, d)

@@ -28,7 +28,7 @@ class StirSettings:
     descend_seconds: float = 1.2
     rise_seconds: float = 1.2
     lift: float = 0.10  # height above stirring depth at the start and end (m)
-    blade_clearance: float = 0.006  # blade bottom above the pot bottom while stirring (m)
+    blade_clearance: float = 0.012  # blade bottom above the pot bottom while stirring (m)
 
 
 def _smooth(s: float) -> float:

@@ -225,13 +225,13 @@ HOOK_BAR_OFFSET = np.array([0.016, 0.0, HOOK_ABOVE_GRIP - 0.0062])
 def _add_ladle(spec: mujoco.MjSpec, pos) -> None:
     body = _tool_body(spec, "ladle", pos)
     rgba = (0.75, 0.77, 0.8, 1)
-    _handle_and_hook(body, "ladle", LADLE_HANDLE_BELOW_GRIP, HOOK_ABOVE_GRIP, rgba, mass=0.05)
+    _handle_and_hook(body, "ladle", LADLE_HANDLE_BELOW_GRIP, HOOK_ABOVE_GRIP, rgba, mass=0.03)
     # Cup opening faces +x while hanging, so with the handle tilted back toward the robot the cup
     # is in front and opens upward.
     cup_quat = quat_axis_angle((0, 1, 0), math.pi / 2)
     cup_pos = (-HANDLE_HALF[0] - 0.002, 0.0, -LADLE_HANDLE_BELOW_GRIP - LADLE_CUP_RADIUS)
     _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=0.003, segments=12,
-                     flare=0.2, rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), mass_total=0.07,
+                     flare=0.2, rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), mass_total=0.045,
                      frame_quat=cup_quat, frame_pos=cup_pos, friction=(0.5, 0.005, 0.0001))
 
 
@@ -245,7 +245,7 @@ def _add_turner(spec: mujoco.MjSpec, pos) -> None:
     body = _tool_body(spec, "turner", pos)
     rgba = (0.2, 0.2, 0.22, 1)
     below = 0.15
-    _handle_and_hook(body, "turner", below, HOOK_ABOVE_GRIP, rgba, mass=0.045)
+    _handle_and_hook(body, "turner", below, HOOK_ABOVE_GRIP, rgba, mass=0.03)
     along, normal = turner_blade_axes()
     start = np.array([0.0, 0.0, -below])
     length, width = TURNER_BLADE
@@ -258,7 +258,7 @@ def _add_turner(spec: mujoco.MjSpec, pos) -> None:
         y = -width / 2 + slat_width / 2 + k * (slat_width + TURNER_SLOT_WIDTH)
         centre = start + along * (length / 2) + np.array([0.0, y, 0.0])
         _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (length / 2, slat_width / 2, 0.0012), pos=centre, quat=slat_quat,
-              rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), name=f"turner_slat{k}", mass=0.012,
+              rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), name=f"turner_slat{k}", mass=0.008,
               friction=(0.5, 0.005, 0.0001))
     # the crossbar joining the slats to the handle
     _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=start + along * 0.006, quat=slat_quat,
@@ -292,9 +292,9 @@ def hanging_tool_position(layout: KitchenLayout, tool: str) -> np.ndarray:
 # --- robot -------------------------------------------------------------------------------------
 
 GRIPPER_OFFSET = 0.03  # flange plate below the last joint
-FINGER_HALF = (0.012, 0.006, 0.035)
+FINGER_HALF = (0.012, 0.006, 0.016)  # 3.2 cm pads: short enough that a heavy load can twist the tool
 FINGER_MAX_TRAVEL = 0.045
-PAD_FRICTION = (1.2, 0.02, 0.0001)
+PAD_FRICTION = (0.9, 0.01, 0.0001)
 FINGER_GAIN = 6000.0
 FINGER_DAMPING = 150.0  # a squeeze of 25 N closes at ~0.17 m/s, as a geared gripper would
 # Rubber pads: about 0.7 mm of give at 40 N. Measured stable across grip strengths 3-40 N with
@@ -355,7 +355,7 @@ def _add_robot(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
         joint = finger.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, sign, 0])
         joint.range = [0.0, FINGER_MAX_TRAVEL]
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        joint.armature = 0.02
+        joint.armature = 0.2  # geared finger drive; also keeps the stiff servo stable at a 5 ms step
         joint.damping = [2.0, 0.0, 0.0]
         pad = _geom(finger, mujoco.mjtGeom.mjGEOM_BOX, FINGER_HALF, rgba=(0.15, 0.15, 0.17, 1), group=robot_geom,
                     name=f"pad_{side}", friction=PAD_FRICTION, mass=0.06, condim=4, priority=1)
@@ -454,6 +454,7 @@ def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: 
     option.iterations = config.solver_iterations
     option.tolerance = config.solver_tolerance
     option.impratio = config.impratio
+    option.noslip_iterations = config.noslip_iterations
     spec.compiler.degree = False
     # CPU rendering: no shadows, no multisampling, coarse spheres, an offscreen buffer of image size.
     quality = spec.visual.quality
