@@ -1,0 +1,388 @@
+"""Configuration of the CAE + MTRNN model and of its training, with presets.
+
+Every configuration is a frozen dataclass that validates itself on construction and round-trips
+through JSON, so a model directory records exactly what produced it. Validation errors are one
+line and name the offending field (``ConfigError``).
+
+Sizes follow the paper (Saito et al., RA-L 2021): Table I for the CAE, Table II for the MTRNN.
+The MTRNN's IO size is not a setting: it follows from the modalities (motor 7 and grip 1 always,
+plus 15 image features, 6 force and 4 tactile dimensions when enabled), 33 for the full set.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+MOTOR_SIZE = 7
+"""6 arm joint angles + 1 gripper angle."""
+GRIP_SIZE = 1
+FORCE_SIZE = 6
+TACTILE_SIZE = 4
+
+OptimizerName = Literal["sgd", "adam"]
+PresetName = Literal["tiny", "quick", "paper"]
+PRESET_NAMES: tuple[str, ...] = ("tiny", "quick", "paper")
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the field."""
+
+
+def _fail(path: str, message: str, value: Any) -> typing.NoReturn:
+    raise ConfigError(f"config field '{path}': {message}, got {value!r}")
+
+
+def _positive_int(path: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        _fail(path, "must be a positive integer", value)
+
+
+def _number(path: str, value: Any, low: float | None = None, high: float | None = None,
+            low_open: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+        _fail(path, "must be a number", value)
+    if low is not None and (value <= low if low_open else value < low):
+        _fail(path, f"must be {'>' if low_open else '>='} {low}", value)
+    if high is not None and value > high:
+        _fail(path, f"must be <= {high}", value)
+
+
+@dataclass(frozen=True)
+class CAEConfig:
+    """Convolutional autoencoder (Table I): convs with ``channels`` -> FC hidden -> features -> mirror.
+
+    Images enter as uint8 in [0, 255] and are multiplied by ``pixel_scale`` (default 1/255, so the
+    network sees and reconstructs [0, 1]); the paper feeds raw images and does not state a scale.
+    """
+
+    image_height: int = 96
+    image_width: int = 128
+    channels: tuple[int, ...] = (32, 64, 128, 256, 512)
+    kernel_size: int = 4
+    stride: int = 2
+    padding: int = 1
+    hidden_size: int = 254
+    feature_size: int = 15
+    pixel_scale: float = 1.0 / 255.0
+
+    def __post_init__(self) -> None:
+        for name in ("image_height", "image_width", "kernel_size", "stride", "hidden_size",
+                     "feature_size"):
+            _positive_int(f"cae.{name}", getattr(self, name))
+        if isinstance(self.padding, bool) or not isinstance(self.padding, int) or self.padding < 0:
+            _fail("cae.padding", "must be a non-negative integer", self.padding)
+        if not isinstance(self.channels, tuple) or not self.channels:
+            _fail("cae.channels", "must be a non-empty list of positive integers", self.channels)
+        for width in self.channels:
+            _positive_int("cae.channels", width)
+        _number("cae.pixel_scale", self.pixel_scale, 0.0, low_open=True)
+        _, height, width = self.bottleneck_shape
+        for name, size, encoded in (("image_height", self.image_height, height),
+                                    ("image_width", self.image_width, width)):
+            if encoded < 1 or self._decoded_size(encoded) != size:
+                _fail(f"cae.{name}", f"must survive {len(self.channels)} convolutions and their "
+                      f"mirrored deconvolutions (e.g. a multiple of "
+                      f"{self.stride ** len(self.channels)})", size)
+
+    def _conv_out(self, size: int) -> int:
+        return (size + 2 * self.padding - self.kernel_size) // self.stride + 1
+
+    def _decoded_size(self, size: int) -> int:
+        for _ in self.channels:
+            size = (size - 1) * self.stride - 2 * self.padding + self.kernel_size
+        return size
+
+    @property
+    def bottleneck_shape(self) -> tuple[int, int, int]:
+        """(channels, height, width) after the last convolution; (512, 3, 4) for Table I."""
+        height, width = self.image_height, self.image_width
+        for _ in self.channels:
+            height, width = self._conv_out(height), self._conv_out(width)
+        return self.channels[-1], height, width
+
+
+@dataclass(frozen=True)
+class MTRNNConfig:
+    """MTRNN layers and time constants (Table II) and the feedback rates of Eq. 4.
+
+    The paper's Table II labels both context rows "Cf"; the 10-node, tau-70 row is the slow
+    context Cs. A feedback rate alpha is the share of the network's own prediction in the IO
+    input: 0.9 in training, 1.0 (closed loop) in active perception, 0.8 in motion generation.
+    """
+
+    fast_size: int = 100
+    slow_size: int = 10
+    io_tau: float = 2.0
+    fast_tau: float = 5.0
+    slow_tau: float = 70.0
+    feedback_rate_train: float = 0.9
+    feedback_rate_perception: float = 1.0
+    feedback_rate_generation: float = 0.8
+
+    def __post_init__(self) -> None:
+        _positive_int("mtrnn.fast_size", self.fast_size)
+        _positive_int("mtrnn.slow_size", self.slow_size)
+        for name in ("io_tau", "fast_tau", "slow_tau"):
+            _number(f"mtrnn.{name}", getattr(self, name), 1.0)
+        for name in ("feedback_rate_train", "feedback_rate_perception", "feedback_rate_generation"):
+            _number(f"mtrnn.{name}", getattr(self, name), 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class IOBlock:
+    """One modality's slice of the MTRNN IO vector."""
+
+    name: str
+    start: int
+    stop: int
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass(frozen=True)
+class Modalities:
+    """Which sensor modalities enter the MTRNN IO layer; motor (7) and grip (1) always do.
+
+    The IO vector is ordered as in Table II: image features, motor, tactile, force, grip (disabled
+    blocks are left out). Image features, tactile and force are the "sensor" dimensions of Eq. 8.
+    """
+
+    image: bool = True
+    force: bool = True
+    tactile: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("image", "force", "tactile"):
+            if not isinstance(getattr(self, name), bool):
+                _fail(f"modalities.{name}", "must be true or false", getattr(self, name))
+        if not (self.image or self.force or self.tactile):
+            _fail("modalities", "at least one of image, force, tactile must be enabled "
+                  "(active perception needs a sensor)", self.label)
+
+    @classmethod
+    def parse(cls, text: str) -> Modalities:
+        """Parse ``"image,force,tactile"`` or ``"image+force"`` (the CLI's spelling)."""
+        names = [part.strip() for part in text.replace("+", ",").split(",") if part.strip()]
+        unknown = sorted(set(names) - {"image", "force", "tactile"})
+        if unknown:
+            _fail("modalities", "names must be among image, force, tactile", ",".join(unknown))
+        return cls(image="image" in names, force="force" in names, tactile="tactile" in names)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n for n in ("image", "force", "tactile") if getattr(self, n))
+
+    @property
+    def label(self) -> str:
+        """``image+force+tactile`` etc., the paper's naming of experiment 2's input sets."""
+        return "+".join(n for n in ("image", "force", "tactile") if getattr(self, n))
+
+    def io_layout(self, feature_size: int) -> tuple[IOBlock, ...]:
+        sizes = [("image", feature_size if self.image else 0), ("motor", MOTOR_SIZE),
+                 ("tactile", TACTILE_SIZE if self.tactile else 0),
+                 ("force", FORCE_SIZE if self.force else 0), ("grip", GRIP_SIZE)]
+        blocks, start = [], 0
+        for name, size in sizes:
+            if size:
+                blocks.append(IOBlock(name, start, start + size))
+                start += size
+        return tuple(blocks)
+
+    def io_size(self, feature_size: int) -> int:
+        return self.io_layout(feature_size)[-1].stop
+
+    def sensor_indices(self, feature_size: int) -> tuple[int, ...]:
+        """IO indices of image features, tactile and force: the dimensions of Eq. 8's loss."""
+        return tuple(i for block in self.io_layout(feature_size)
+                     if block.name in ("image", "tactile", "force")
+                     for i in range(block.start, block.stop))
+
+
+EXPERIMENT_2_INPUT_SETS: tuple[Modalities, ...] = (
+    Modalities(image=True, force=True, tactile=True),
+    Modalities(image=True, force=True, tactile=False),
+    Modalities(image=True, force=False, tactile=True),
+    Modalities(image=True, force=False, tactile=False),
+    Modalities(image=False, force=True, tactile=True),
+)
+"""The five input sets compared in experiment 2, the proposed one first."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Everything that fixes the model's shapes."""
+
+    cae: CAEConfig = field(default_factory=CAEConfig)
+    mtrnn: MTRNNConfig = field(default_factory=MTRNNConfig)
+    modalities: Modalities = field(default_factory=Modalities)
+
+    @property
+    def io_layout(self) -> tuple[IOBlock, ...]:
+        return self.modalities.io_layout(self.cae.feature_size)
+
+    @property
+    def io_size(self) -> int:
+        return self.modalities.io_size(self.cae.feature_size)
+
+    @property
+    def sensor_indices(self) -> tuple[int, ...]:
+        return self.modalities.sensor_indices(self.cae.feature_size)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How the CAE and then the MTRNN are trained.
+
+    The MTRNN is trained full-batch (all sequences, whole length, one update per epoch, as in
+    Eq. 6 where n counts epochs) on the summed loss of Eq. 5. The CAE is trained on every
+    ``cae_frame_stride``-th frame of each sequence in mini-batches, on the summed loss of Eq. 1.
+    ``device`` "auto" picks CUDA when present. ``checkpoint_every_s`` is the wall time between
+    resumable checkpoints (0: after every epoch); resuming reproduces an uninterrupted run exactly.
+    """
+
+    seed: int = 0
+    device: str = "auto"
+    cae_optimizer: OptimizerName = "adam"
+    cae_learning_rate: float = 1e-3
+    cae_momentum: float = 0.0
+    cae_epochs: int = 20
+    cae_batch_size: int = 32
+    cae_frame_stride: int = 1
+    mtrnn_optimizer: OptimizerName = "adam"
+    mtrnn_learning_rate: float = 1e-3
+    mtrnn_epochs: int = 1000
+    checkpoint_every_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            _fail("train.seed", "must be a non-negative integer", self.seed)
+        if not isinstance(self.device, str) or not (
+                self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
+            _fail("train.device", "must be auto, cpu, cuda or cuda:N", self.device)
+        for name in ("cae_optimizer", "mtrnn_optimizer"):
+            if getattr(self, name) not in ("sgd", "adam"):
+                _fail(f"train.{name}", "must be sgd or adam", getattr(self, name))
+        for name in ("cae_learning_rate", "mtrnn_learning_rate"):
+            _number(f"train.{name}", getattr(self, name), 0.0, low_open=True)
+        _number("train.cae_momentum", self.cae_momentum, 0.0, 1.0)
+        for name in ("cae_epochs", "cae_batch_size", "cae_frame_stride", "mtrnn_epochs"):
+            _positive_int(f"train.{name}", getattr(self, name))
+        _number("train.checkpoint_every_s", self.checkpoint_every_s, 0.0)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """A model configuration together with how to train it; what a preset names."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return config_to_dict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> RunConfig:
+        return config_from_dict(cls, data)
+
+    @classmethod
+    def from_json(cls, text: str) -> RunConfig:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ConfigError(f"config: not valid JSON ({error})") from None
+        return cls.from_dict(data)
+
+    def with_modalities(self, modalities: Modalities) -> RunConfig:
+        return dataclasses.replace(self, model=dataclasses.replace(self.model,
+                                                                   modalities=modalities))
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    """A JSON-ready dict of any config dataclass (tuples become lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def config_from_dict(cls: type, data: Any, path: str = "") -> Any:
+    """Build ``cls`` from a dict, refusing unknown or missing keys and wrong types by field name."""
+    label = path or "config"
+    if not isinstance(data, dict):
+        _fail(label, "must be an object", data)
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        _fail(f"{path + '.' if path else ''}{unknown[0]}", "is not a known field", data[unknown[0]])
+    values: dict[str, Any] = {}
+    for name in names:
+        key = f"{path + '.' if path else ''}{name}"
+        if name not in data:
+            raise ConfigError(f"config field '{key}': is missing")
+        values[name] = _convert(hints[name], data[name], key)
+    return cls(**values)
+
+
+def _convert(hint: Any, value: Any, path: str) -> Any:
+    """Turn a JSON value into the field's type; the dataclass's own checks judge its range."""
+    if dataclasses.is_dataclass(hint):
+        return config_from_dict(hint, value, path)
+    if typing.get_origin(hint) is tuple:
+        if not isinstance(value, list):
+            _fail(path, "must be a list", value)
+        return tuple(value)
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if hint in (int, str, bool) and (not isinstance(value, hint) or
+                                     (hint is int and isinstance(value, bool))):
+        _fail(path, f"must be of type {hint.__name__}", value)
+    return value
+
+
+def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
+    """The named preset: ``tiny`` (tests, seconds), ``quick`` (2-core CPU, <= 15 min), ``paper``.
+
+    - ``paper``: Table I and II sizes; plain gradient descent, lr 1e-4, on the MTRNN (Eqs. 6-7);
+      SGD on the CAE for 1000 epochs (Sec. IV-A; the CAE's learning rate and batch size and the
+      MTRNN's epoch count are not given in the paper and are our choices). Uses CUDA when present.
+    - ``quick``: same MTRNN, a CAE with an eighth of the channels trained on every 10th frame;
+      Adam for both, which converges far faster than plain gradient descent on this loss.
+    - ``tiny``: tiny images and networks so that the tests train a model in seconds.
+    """
+    chosen = modalities or Modalities()
+    if name == "paper":
+        run = RunConfig(
+            model=ModelConfig(cae=CAEConfig(), mtrnn=MTRNNConfig(), modalities=chosen),
+            train=TrainConfig(cae_optimizer="sgd", cae_learning_rate=1e-5, cae_epochs=1000,
+                              cae_batch_size=32, cae_frame_stride=1, mtrnn_optimizer="sgd",
+                              mtrnn_learning_rate=1e-4, mtrnn_epochs=100_000,
+                              checkpoint_every_s=120.0))
+    elif name == "quick":
+        run = RunConfig(
+            model=ModelConfig(cae=CAEConfig(channels=(8, 16, 32, 64, 128)), mtrnn=MTRNNConfig(),
+                              modalities=chosen),
+            train=TrainConfig(cae_optimizer="adam", cae_learning_rate=1e-3, cae_epochs=40,
+                              cae_batch_size=32, cae_frame_stride=10, mtrnn_optimizer="adam",
+                              mtrnn_learning_rate=2e-3, mtrnn_epochs=5000,
+                              checkpoint_every_s=30.0))
+    elif name == "tiny":
+        run = RunConfig(
+            model=ModelConfig(cae=CAEConfig(image_height=12, image_width=16, channels=(4, 8),
+                                            hidden_size=16, feature_size=3),
+                              mtrnn=MTRNNConfig(fast_size=12, slow_size=3, slow_tau=10.0),
+                              modalities=chosen),
+            train=TrainConfig(device="cpu", cae_optimizer="adam", cae_learning_rate=3e-3,
+                              cae_epochs=3, cae_batch_size=16, cae_frame_stride=2,
+                              mtrnn_optimizer="adam", mtrnn_learning_rate=1e-2, mtrnn_epochs=300,
+                              checkpoint_every_s=0.0))
+    else:
+        raise ConfigError(f"config field 'preset': must be one of {', '.join(PRESET_NAMES)}, "
+                          f"got {name!r}")
+    return run
