@@ -1,1 +1,1 @@
-"""toolsense.data"""
+"""Episodes: recording, storage on disk, videos and figures."""

@@ -114,6 +114,8 @@ class Kitchen:
             self._tool_of_geom[m.geom_bodyid == self._tool_body[tool]] = index
         self._command = np.zeros(ACTION_SIZE)
         self.steps = 0
+        # The spatula is held firmly: stirring a bed of grains twists it hard in the fingers.
+        self.spatula_grip = config.max_grip_force
 
     # --- life cycle ------------------------------------------------------------------------
 
@@ -154,6 +156,10 @@ class Kitchen:
         self._set_free_pose(tool, position, mat_to_quat(rotation))
         d.qpos[self._finger_qpos] = HANDLE_HALF[1] - 0.0001
         mujoco.mj_forward(m, d)
+
+    def stir_action(self, t: int) -> np.ndarray:
+        """Action for step ``t`` (0-based) of the fixed stirring motion."""
+        return np.concatenate([self.stir_targets[t + 1], [0.0, self.spatula_grip]])
 
     def remove_spatula(self) -> None:
         """The gap between the two parts (not recorded): open the hand, take the spatula away."""

@@ -1,0 +1,38 @@
+"""Record the active perception part alone: the fixed stirring motion and what it senses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..world.kitchen import Kitchen
+
+MODALITIES = ("image", "joints", "grip", "force", "tactile")
+
+
+@dataclass
+class StirRecord:
+    """Per-step arrays of one stirring part (``steps`` x modality shape) and its ground truth."""
+
+    ingredient: str
+    amount: float
+    seed: int
+    arrays: dict[str, np.ndarray]
+    in_pot_before: int
+    in_pot_after: int
+
+
+def record_stirring(kitchen: Kitchen, seed: int, steps: int | None = None) -> StirRecord:
+    """Reset with ``seed``, stir for ``steps`` (default: the config's stir_steps), keep every sample."""
+    steps = kitchen.config.stir_steps if steps is None else steps
+    kitchen.reset(seed)
+    before = kitchen.ground_truth().location_counts["pot"]
+    rows: dict[str, list[np.ndarray]] = {key: [] for key in MODALITIES}
+    for t in range(steps):
+        observation = kitchen.step(kitchen.stir_action(t)).as_dict()
+        for key in MODALITIES:
+            rows[key].append(observation[key])
+    after = kitchen.ground_truth().location_counts["pot"]
+    return StirRecord(kitchen.ingredient.name, kitchen.amount, seed,
+                      {key: np.stack(value) for key, value in rows.items()}, before, after)

@@ -1,0 +1,64 @@
+"""One recorded sequence as plain arrays: what the model trains on and is checked against."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from toolsense.model.config import FORCE_SIZE, GRIP_SIZE, MOTOR_SIZE, TACTILE_SIZE, CAEConfig
+
+
+class SequenceFormatError(ValueError):
+    """A sequence's arrays do not have the shapes, types or values the model needs."""
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceArrays:
+    """A 10 Hz sensorimotor sequence (T steps) and what it was recorded with.
+
+    ``image`` is uint8 (T, H, W, 3) RGB; ``joints`` (T, 7) holds 6 arm joint angles and the
+    gripper angle; ``grip`` (T, 1) the grip-strength command; ``force`` (T, 6) the wrist
+    force/torque; ``tactile`` (T, 4) the gripper's touch points. ``ingredient`` and ``amount``
+    label the learned Cs(0) of this sequence; ``name`` identifies the episode.
+    """
+
+    image: np.ndarray
+    joints: np.ndarray
+    grip: np.ndarray
+    force: np.ndarray
+    tactile: np.ndarray
+    ingredient: str
+    amount: float
+    name: str = ""
+
+    @property
+    def length(self) -> int:
+        return int(self.joints.shape[0])
+
+    def blocks(self) -> dict[str, np.ndarray]:
+        """The non-image modalities by IO block name."""
+        return {"motor": self.joints, "grip": self.grip, "force": self.force,
+                "tactile": self.tactile}
+
+    def validate(self, cae: CAEConfig, where: str = "sequence") -> None:
+        """Refuse wrong shapes, dtypes or non-finite values with a message naming the array."""
+        length = self.length
+        if length < 2:
+            raise SequenceFormatError(f"{where}: needs at least 2 steps, has {length}")
+        image_shape = (length, cae.image_height, cae.image_width, 3)
+        if self.image.dtype != np.uint8 or self.image.shape != image_shape:
+            raise SequenceFormatError(f"{where}.image: expected uint8 {image_shape}, got "
+                                      f"{self.image.dtype} {self.image.shape}")
+        for name, size in (("joints", MOTOR_SIZE), ("grip", GRIP_SIZE), ("force", FORCE_SIZE),
+                           ("tactile", TACTILE_SIZE)):
+            values = getattr(self, name)
+            if not np.issubdtype(values.dtype, np.floating) or values.shape != (length, size):
+                raise SequenceFormatError(f"{where}.{name}: expected float ({length}, {size}), "
+                                          f"got {values.dtype} {values.shape}")
+            if not np.all(np.isfinite(values)):
+                raise SequenceFormatError(f"{where}.{name}: contains NaN or infinity")
+        if not isinstance(self.ingredient, str) or not self.ingredient:
+            raise SequenceFormatError(f"{where}.ingredient: must be a non-empty string")
+        if not isinstance(self.amount, (int, float)) or not np.isfinite(self.amount):
+            raise SequenceFormatError(f"{where}.amount: must be a finite number")
