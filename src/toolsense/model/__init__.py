@@ -1,1 +1,26 @@
-"""toolsense.model"""
+"""The CAE + MTRNN model of Saito et al. (RA-L 2021): configuration, training, checkpoints.
+
+Never imports MuJoCo: the model sees only arrays (`SequenceArrays`), so it trains and runs the
+same on simulated or real robot data.
+"""
+
+from toolsense.model.cae import CAE, ImageDecoder, ImageEncoder, encode_frames
+from toolsense.model.checkpoint import ModelFormatError, load_model, save_model
+from toolsense.model.config import (EXPERIMENT_2_INPUT_SETS, PRESET_NAMES, CAEConfig,
+                                    ConfigError, Modalities, ModelConfig, MTRNNConfig, RunConfig,
+                                    TrainConfig, preset)
+from toolsense.model.mtrnn import MTRNN, Rollout, mix_feedback, sequence_losses
+from toolsense.model.normalize import IONormalizer, MinMaxScaler
+from toolsense.model.sequences import SequenceArrays, SequenceFormatError
+from toolsense.model.trained import LatentCode, TrainedModel, TrainingCurves, resolve_device
+from toolsense.model.training import (ProgressEvent, TrainingStateError, rich_progress,
+                                      train_model)
+
+__all__ = [
+    "CAE", "CAEConfig", "ConfigError", "EXPERIMENT_2_INPUT_SETS", "IONormalizer", "ImageDecoder",
+    "ImageEncoder", "LatentCode", "MTRNN", "MTRNNConfig", "MinMaxScaler", "Modalities",
+    "ModelConfig", "ModelFormatError", "PRESET_NAMES", "ProgressEvent", "Rollout", "RunConfig",
+    "SequenceArrays", "SequenceFormatError", "TrainConfig", "TrainedModel", "TrainingCurves",
+    "TrainingStateError", "encode_frames", "load_model", "mix_feedback", "preset",
+    "resolve_device", "rich_progress", "save_model", "sequence_losses", "train_model",
+]

@@ -360,7 +360,7 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
     if name == "paper":
         run = RunConfig(
             model=ModelConfig(cae=CAEConfig(), mtrnn=MTRNNConfig(), modalities=chosen),
-            train=TrainConfig(cae_optimizer="sgd", cae_learning_rate=1e-5, cae_epochs=1000,
+            train=TrainConfig(cae_optimizer="sgd", cae_learning_rate=1e-6, cae_epochs=1000,
                               cae_batch_size=32, cae_frame_stride=1, mtrnn_optimizer="sgd",
                               mtrnn_learning_rate=1e-4, mtrnn_epochs=100_000,
                               checkpoint_every_s=120.0))
@@ -381,7 +381,7 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
             train=TrainConfig(device="cpu", cae_optimizer="adam", cae_learning_rate=3e-3,
                               cae_epochs=3, cae_batch_size=16, cae_frame_stride=2,
                               mtrnn_optimizer="adam", mtrnn_learning_rate=1e-2, mtrnn_epochs=300,
-                              checkpoint_every_s=0.0))
+                              checkpoint_every_s=1.0))
     else:
         raise ConfigError(f"config field 'preset': must be one of {', '.join(PRESET_NAMES)}, "
                           f"got {name!r}")

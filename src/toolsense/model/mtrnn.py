@@ -38,8 +38,10 @@ class MTRNN(nn.Module):
     during active perception Cs(0) is searched with the weights frozen (Eq. 8).
     """
 
-    def __init__(self, io_size: int, config: MTRNNConfig, *, generator: torch.Generator | None
-                 = None, dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu"):
+    def __init__(self, io_size: int, config: MTRNNConfig, *, generator: torch.Generator | None,
+                 dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu"):
+        """Weights uniform in +-1/sqrt(N) drawn from ``generator``; ``None`` leaves them zero,
+        for a network whose weights are loaded next. Biases start at zero."""
         super().__init__()
         self.io_size = io_size
         self.fast_size = config.fast_size
@@ -47,7 +49,8 @@ class MTRNN(nn.Module):
         self.config = config
         size = self.unit_count
         bound = 1.0 / size ** 0.5
-        weight = torch.rand(size, size, generator=generator, dtype=dtype) * (2 * bound) - bound
+        weight = torch.zeros(size, size, dtype=dtype) if generator is None else (
+            torch.rand(size, size, generator=generator, dtype=dtype) * (2 * bound) - bound)
         self.weight = nn.Parameter(weight.to(device))
         self.bias = nn.Parameter(torch.zeros(size, dtype=dtype, device=device))
         taus = torch.cat([torch.full((io_size,), config.io_tau, dtype=dtype),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,5 +61,5 @@ class SequenceArrays:
                 raise SequenceFormatError(f"{where}.{name}: contains NaN or infinity")
         if not isinstance(self.ingredient, str) or not self.ingredient:
             raise SequenceFormatError(f"{where}.ingredient: must be a non-empty string")
-        if not isinstance(self.amount, (int, float)) or not np.isfinite(self.amount):
+        if not isinstance(self.amount, numbers.Real) or not np.isfinite(self.amount):
             raise SequenceFormatError(f"{where}.amount: must be a finite number")

@@ -1,0 +1,128 @@
+"""Convolutional autoencoder of Table I: the image -> 15 features the MTRNN sees.
+
+Encoder: ``len(channels)`` convolutions (kernel 4, stride 2, padding 1), flatten, FC to the
+hidden size, FC to the features. Decoder: the mirror image, FCs then transposed convolutions.
+ReLU follows every layer except the centre (feature) layer, whose sigmoid keeps the features
+in (0, 1) for the MTRNN (Sec. IV-A); the reconstruction is therefore non-negative, like the
+[0, 1] image it targets (uint8 times ``pixel_scale``, 1/255 by default). Loss: Eq. 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from toolsense.model.config import CAEConfig
+
+
+def _initialise(layers: nn.Module, generator: torch.Generator) -> None:
+    """He-uniform weights for the ReLU layers, Xavier for the sigmoid centre, zero biases.
+
+    Every draw comes from ``generator``, so two models built with equal seeds are equal.
+    """
+    modules = [m for m in layers.modules() if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d,
+                                                             nn.Linear))]
+    for module in modules:
+        weight = module.weight
+        if isinstance(module, nn.ConvTranspose2d):
+            # weight (in, out, k, k); each output pixel sums in * (k / stride)^2 terms.
+            kernel, stride = module.kernel_size[0], module.stride[0]
+            fan_in = weight.shape[0] * (kernel // stride) ** 2
+        else:
+            fan_in = weight[0].numel()
+        if getattr(module, "is_centre", False):
+            bound = (6.0 / (fan_in + weight.shape[0])) ** 0.5
+        else:
+            bound = (6.0 / fan_in) ** 0.5
+        with torch.no_grad():
+            weight.copy_(torch.rand(weight.shape, generator=generator) * (2 * bound) - bound)
+            module.bias.zero_()
+
+
+def _conv(config: CAEConfig, transposed: bool, in_channels: int, out_channels: int) -> nn.Module:
+    layer_type = nn.ConvTranspose2d if transposed else nn.Conv2d
+    return nn.utils.skip_init(layer_type, in_channels, out_channels, config.kernel_size,
+                              stride=config.stride, padding=config.padding)
+
+
+class ImageEncoder(nn.Sequential):
+    """Table I layers 1-7: image (N, 3, H, W) in [0, 1] -> features (N, F) in (0, 1)."""
+
+    def __init__(self, config: CAEConfig):
+        channels = (3, *config.channels)
+        layers: list[nn.Module] = []
+        for in_channels, out_channels in zip(channels[:-1], channels[1:]):
+            layers += [_conv(config, False, in_channels, out_channels), nn.ReLU()]
+        flat = int(np.prod(config.bottleneck_shape))
+        centre = nn.utils.skip_init(nn.Linear, config.hidden_size, config.feature_size)
+        centre.is_centre = True
+        layers += [nn.Flatten(), nn.utils.skip_init(nn.Linear, flat, config.hidden_size),
+                   nn.ReLU(), centre, nn.Sigmoid()]
+        super().__init__(*layers)
+        self.config = config
+
+    def features(self, images: np.ndarray | Tensor) -> Tensor:
+        """Features of uint8 images (N, H, W, 3), on this encoder's device; no gradient kept."""
+        device = next(self.parameters()).device
+        with torch.no_grad():
+            return self(images_to_tensor(images, self.config, device))
+
+
+class ImageDecoder(nn.Sequential):
+    """Table I layers 8-14: features (N, F) -> reconstruction (N, 3, H, W)."""
+
+    def __init__(self, config: CAEConfig):
+        flat = int(np.prod(config.bottleneck_shape))
+        layers: list[nn.Module] = [
+            nn.utils.skip_init(nn.Linear, config.feature_size, config.hidden_size), nn.ReLU(),
+            nn.utils.skip_init(nn.Linear, config.hidden_size, flat), nn.ReLU(),
+            nn.Unflatten(1, config.bottleneck_shape)]
+        channels = (3, *config.channels)[::-1]
+        for in_channels, out_channels in zip(channels[:-1], channels[1:]):
+            layers += [_conv(config, True, in_channels, out_channels), nn.ReLU()]
+        super().__init__(*layers)
+
+
+class CAE(nn.Module):
+    """Encoder and decoder together; train with `reconstruction_loss`.
+
+    ``generator`` draws the initial weights; ``None`` leaves them uninitialised, for a model
+    whose weights are loaded next.
+    """
+
+    def __init__(self, config: CAEConfig, *, generator: torch.Generator | None):
+        super().__init__()
+        self.config = config
+        self.encoder = ImageEncoder(config)
+        self.decoder = ImageDecoder(config)
+        if generator is not None:
+            _initialise(self, generator)
+
+    def forward(self, images: Tensor) -> Tensor:
+        return self.decoder(self.encoder(images))
+
+
+def images_to_tensor(images: np.ndarray | Tensor, config: CAEConfig,
+                     device: torch.device | str = "cpu") -> Tensor:
+    """uint8 (N, H, W, 3) -> float (N, 3, H, W) times ``pixel_scale`` (channels-last memory)."""
+    tensor = torch.as_tensor(images)
+    expected = (config.image_height, config.image_width, 3)
+    if tensor.dtype != torch.uint8 or tensor.dim() != 4 or tuple(tensor.shape[1:]) != expected:
+        raise ValueError(f"images: expected uint8 (N, {expected[0]}, {expected[1]}, 3), got "
+                         f"{tensor.dtype} {tuple(tensor.shape)}")
+    return tensor.to(device).permute(0, 3, 1, 2).float().mul_(config.pixel_scale)
+
+
+def reconstruction_loss(reconstruction: Tensor, target: Tensor) -> Tensor:
+    """Eq. 1: E = 0.5 * sum of squared errors over every pixel of every image."""
+    return 0.5 * (reconstruction - target).square().sum()
+
+
+def encode_frames(encoder: ImageEncoder, images: np.ndarray, batch_size: int = 256) -> np.ndarray:
+    """Features (N, F) float32 of many uint8 frames, in batches to bound memory."""
+    parts = [encoder.features(images[start:start + batch_size]).cpu().numpy()
+             for start in range(0, len(images), batch_size)]
+    if not parts:
+        return np.zeros((0, encoder.config.feature_size), dtype=np.float32)
+    return np.concatenate(parts).astype(np.float32)

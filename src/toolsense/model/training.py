@@ -1,0 +1,306 @@
+"""Training: the CAE on (subsampled) frames, then the MTRNN by BPTT with per-sequence Cs(0).
+
+`train_model` runs both stages and writes the model directory (see `checkpoint`). Each stage
+saves a resumable state to ``OUT/training_state/`` every ``checkpoint_every_s`` seconds and at
+its end (weights, optimiser state, epoch, loss curve; written atomically); calling
+`train_model` again with the same data and configuration continues from there and gives the
+same result as an uninterrupted run on the same device. Randomness comes only from generators
+seeded by ``train.seed``: initial weights and the CAE's per-epoch frame order.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from toolsense.model.cae import CAE, encode_frames, images_to_tensor, reconstruction_loss
+from toolsense.model.checkpoint import (MODEL_JSON, ModelFormatError, atomic_save_tensors,
+                                        load_model, read_tensors, save_model)
+from toolsense.model.config import RunConfig
+from toolsense.model.mtrnn import MTRNN
+from toolsense.model.normalize import IONormalizer
+from toolsense.model.sequences import SequenceArrays, SequenceFormatError
+from toolsense.model.trained import (TrainedModel, TrainingCurves, io_matrix,
+                                     latent_codes_for, resolve_device)
+
+STATE_DIR = "training_state"
+STATE_FORMAT = "toolsense-training-state"
+STATE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ProgressEvent:
+    """Sent after each epoch of a stage (``cae``, ``encode``, ``mtrnn``); loss per data value."""
+
+    stage: str
+    completed: int
+    total: int
+    loss: float | None = None
+
+
+ProgressCallback = Callable[[ProgressEvent], None]
+
+
+class TrainingStateError(ValueError):
+    """A saved training state belongs to other data or another configuration."""
+
+
+def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir: Path | str,
+                progress: ProgressCallback | None = None) -> TrainedModel:
+    """Train CAE and MTRNN on ``sequences``, write the model to ``out_dir``, and return it.
+
+    All sequences must have the same length (the paper: 434 steps). Resumes from
+    ``out_dir/training_state`` when present; returns the finished model directly when
+    ``out_dir`` already holds one trained on the same data with the same configuration.
+    """
+    _check_sequences(sequences, config)
+    out_dir = Path(out_dir)
+    state_dir = out_dir / STATE_DIR
+    state_dir.mkdir(parents=True, exist_ok=True)
+    fingerprint = data_fingerprint(sequences)
+    device = resolve_device(config.train.device)
+    report = progress or (lambda event: None)
+
+    if (out_dir / MODEL_JSON).is_file():
+        finished = load_model(out_dir, device=device)
+        if finished.config == config and finished.data_fingerprint == fingerprint:
+            return finished
+        raise TrainingStateError(f"{out_dir / MODEL_JSON}: holds a model trained on other data "
+                                 "or with another configuration; choose another output folder")
+
+    cae = None
+    cae_curve = _Curve()
+    features: list[np.ndarray | None] = [None] * len(sequences)
+    if config.model.modalities.image:
+        cae, cae_curve = _train_cae(sequences, config, device, state_dir / "cae.safetensors",
+                                    fingerprint, report)
+        features = _encode_sequences(cae, sequences, report)
+
+    normalizer = IONormalizer.fit(config.model.io_layout, [s.blocks() for s in sequences])
+    targets = torch.as_tensor(np.stack([io_matrix(config.model, normalizer, sequence, feats)
+                                        for sequence, feats in zip(sequences, features)]),
+                              device=device)
+    mtrnn, slow_table, mtrnn_curve = _train_mtrnn(targets, config, device,
+                                                  state_dir / "mtrnn.safetensors", fingerprint,
+                                                  report)
+    model = TrainedModel(
+        config=config, cae=cae, mtrnn=mtrnn, normalizer=normalizer,
+        latent_codes=latent_codes_for(sequences, slow_table), data_fingerprint=fingerprint,
+        curves=TrainingCurves(cae_loss=tuple(cae_curve.loss),
+                              cae_loss_per_value=tuple(cae_curve.per_value),
+                              mtrnn_loss=tuple(mtrnn_curve.loss),
+                              mtrnn_loss_per_value=tuple(mtrnn_curve.per_value)))
+    save_model(model, out_dir)
+    return model
+
+
+def data_fingerprint(sequences: Sequence[SequenceArrays]) -> str:
+    """A hash of every array and label, to tie a model and its training states to their data."""
+    digest = hashlib.blake2b(digest_size=16)
+    for sequence in sequences:
+        digest.update(json.dumps([sequence.name, sequence.ingredient, float(sequence.amount),
+                                  list(sequence.image.shape)]).encode())
+        for array in (sequence.image, sequence.joints, sequence.grip, sequence.force,
+                      sequence.tactile):
+            digest.update(np.ascontiguousarray(array).data)
+    return digest.hexdigest()
+
+
+@contextlib.contextmanager
+def rich_progress() -> Iterator[ProgressCallback]:
+    """A `ProgressCallback` that draws one rich progress bar per stage, for the CLI."""
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    with Progress(TextColumn("{task.description:<6}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[loss]}"), TimeElapsedColumn(), TimeRemainingColumn()
+                  ) as bars:
+        tasks: dict[str, int] = {}
+
+        def callback(event: ProgressEvent) -> None:
+            if event.stage not in tasks:
+                tasks[event.stage] = bars.add_task(event.stage, total=event.total, loss="")
+            loss = "" if event.loss is None else f"loss {event.loss:.3g}"
+            bars.update(tasks[event.stage], completed=event.completed, loss=loss)
+
+        yield callback
+
+
+def _check_sequences(sequences: Sequence[SequenceArrays], config: RunConfig) -> None:
+    if not sequences:
+        raise SequenceFormatError("sequences: none given")
+    for index, sequence in enumerate(sequences):
+        sequence.validate(config.model.cae, f"sequence {index} ({sequence.name or 'unnamed'})")
+    lengths = {sequence.length for sequence in sequences}
+    if len(lengths) != 1:
+        raise SequenceFormatError(f"sequences: all must have the same length, got lengths "
+                                  f"{sorted(lengths)}")
+
+
+@dataclass
+class _Curve:
+    """A stage's loss per epoch, summed (Eq. 1 / Eq. 5) and per data value."""
+
+    loss: list[float] = field(default_factory=list)
+    per_value: list[float] = field(default_factory=list)
+
+    def append(self, loss: float, values: int) -> None:
+        self.loss.append(loss)
+        self.per_value.append(loss / values)
+
+    def tensors(self) -> dict[str, Tensor]:
+        return {"curve.loss": torch.tensor(self.loss, dtype=torch.float64),
+                "curve.per_value": torch.tensor(self.per_value, dtype=torch.float64)}
+
+    @classmethod
+    def from_tensors(cls, tensors: dict[str, Tensor]) -> _Curve:
+        return cls(loss=tensors["curve.loss"].tolist(),
+                   per_value=tensors["curve.per_value"].tolist())
+
+
+def _seed(config: RunConfig, *purpose: int) -> int:
+    """A seed for one purpose (stage, epoch), derived from ``train.seed`` only."""
+    return int(np.random.SeedSequence([config.train.seed, *purpose]).generate_state(1)[0])
+
+
+def _optimizer(name: str, parameters: list[Tensor], learning_rate: float,
+               momentum: float = 0.0) -> torch.optim.Optimizer:
+    if name == "adam":
+        return torch.optim.Adam(parameters, lr=learning_rate)
+    return torch.optim.SGD(parameters, lr=learning_rate, momentum=momentum)
+
+
+class _StageState:
+    """A stage's resumable state file: module tensors, optimiser state, epoch and curve."""
+
+    def __init__(self, path: Path, stage: str, config: RunConfig, fingerprint: str):
+        self.path = path
+        self.stage = stage
+        self.identity = {"format": STATE_FORMAT, "version": STATE_VERSION, "stage": stage,
+                         "config": config.to_dict(), "fingerprint": fingerprint}
+        self.last_save = time.monotonic()
+        self.interval = config.train.checkpoint_every_s
+
+    def load(self, optimizer: torch.optim.Optimizer) -> tuple[int, dict[str, Tensor], _Curve]:
+        """(completed epochs, module tensors, curve); (0, {}, empty) when there is no state."""
+        if not self.path.is_file():
+            return 0, {}, _Curve()
+        try:
+            tensors, metadata = read_tensors(self.path)
+        except ModelFormatError as error:
+            raise TrainingStateError(f"{error}; delete it to start this stage afresh") from None
+        info = json.loads(metadata.get("state", "{}"))
+        saved = {key: info.get(key) for key in self.identity}
+        if saved != self.identity:
+            differing = next(key for key in self.identity if saved[key] != self.identity[key])
+            raise TrainingStateError(f"{self.path}: field '{differing}' differs from this run (other "
+                                     "data or configuration); use another output folder or "
+                                     "delete the file")
+        state = {int(index): {name[len(f"optimizer.{index}."):]: value
+                              for name, value in tensors.items()
+                              if name.startswith(f"optimizer.{index}.")}
+                 for index in info["optimizer_indices"]}
+        optimizer.load_state_dict({"state": state, "param_groups": info["param_groups"]})
+        modules = {name: value for name, value in tensors.items()
+                   if not name.startswith(("optimizer.", "curve."))}
+        return int(info["epoch"]), modules, _Curve.from_tensors(tensors)
+
+    def save_if_due(self, epoch: int, final: bool, modules: dict[str, Tensor],
+                    optimizer: torch.optim.Optimizer, curve: _Curve) -> None:
+        if not final and time.monotonic() - self.last_save < self.interval:
+            return
+        optimizer_state = optimizer.state_dict()
+        tensors = dict(modules)
+        for index, values in optimizer_state["state"].items():
+            tensors.update({f"optimizer.{index}.{name}": value for name, value in values.items()
+                            if isinstance(value, Tensor)})
+        tensors.update(curve.tensors())
+        info = dict(self.identity, epoch=epoch, param_groups=optimizer_state["param_groups"],
+                    optimizer_indices=sorted(optimizer_state["state"]))
+        atomic_save_tensors(self.path, tensors, {"state": json.dumps(info)})
+        self.last_save = time.monotonic()
+
+
+def _train_cae(sequences: Sequence[SequenceArrays], config: RunConfig, device: torch.device,
+               state_path: Path, fingerprint: str, report: ProgressCallback
+               ) -> tuple[CAE, _Curve]:
+    """Eq. 1 by mini-batch descent on every ``cae_frame_stride``-th frame of every sequence."""
+    train = config.train
+    cae = CAE(config.model.cae, generator=torch.Generator().manual_seed(_seed(config, 1)))
+    cae = cae.to(device)
+    optimizer = _optimizer(train.cae_optimizer, list(cae.parameters()), train.cae_learning_rate,
+                           train.cae_momentum)
+    state = _StageState(state_path, "cae", config, fingerprint)
+    start, saved, curve = state.load(optimizer)
+    if saved:
+        cae.load_state_dict(saved)
+    frames = torch.as_tensor(np.concatenate([s.image[::train.cae_frame_stride]
+                                             for s in sequences])).to(device)
+    values_per_epoch = frames.numel()
+    for epoch in range(start, train.cae_epochs):
+        order = torch.randperm(len(frames), generator=torch.Generator().manual_seed(
+            _seed(config, 1, epoch))).to(device)
+        total = torch.zeros((), dtype=torch.float64, device=device)
+        cae.train()
+        for first in range(0, len(frames), train.cae_batch_size):
+            batch = images_to_tensor(frames[order[first:first + train.cae_batch_size]],
+                                     config.model.cae, device)
+            loss = reconstruction_loss(cae(batch), batch)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.detach()
+        curve.append(float(total), values_per_epoch)
+        state.save_if_due(epoch + 1, epoch + 1 == train.cae_epochs, cae.state_dict(), optimizer,
+                          curve)
+        report(ProgressEvent("cae", epoch + 1, train.cae_epochs, curve.per_value[-1]))
+    return cae.eval(), curve
+
+
+def _encode_sequences(cae: CAE, sequences: Sequence[SequenceArrays],
+                      report: ProgressCallback) -> list[np.ndarray | None]:
+    features: list[np.ndarray | None] = []
+    for index, sequence in enumerate(sequences):
+        features.append(encode_frames(cae.encoder, sequence.image))
+        report(ProgressEvent("encode", index + 1, len(sequences)))
+    return features
+
+
+def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state_path: Path,
+                 fingerprint: str, report: ProgressCallback) -> tuple[MTRNN, Tensor, _Curve]:
+    """Eq. 5 over all whole sequences at once, one update of weights and Cs(0) per epoch."""
+    train, mtrnn_config = config.train, config.model.mtrnn
+    mtrnn = MTRNN(config.model.io_size, mtrnn_config,
+                  generator=torch.Generator().manual_seed(_seed(config, 2)), device=device)
+    slow_table = torch.zeros(len(targets), mtrnn_config.slow_size, device=device,
+                             requires_grad=True)  # Cs(0) starts at 0 (Sec. IV-B)
+    optimizer = _optimizer(train.mtrnn_optimizer, [mtrnn.weight, mtrnn.bias, slow_table],
+                           train.mtrnn_learning_rate)
+    state = _StageState(state_path, "mtrnn", config, fingerprint)
+    start, saved, curve = state.load(optimizer)
+    if saved:
+        with torch.no_grad():
+            mtrnn.weight.copy_(saved["mtrnn.weight"])
+            mtrnn.bias.copy_(saved["mtrnn.bias"])
+            slow_table.copy_(saved["latent.initial_slow_states"])
+    values_per_epoch = targets.shape[0] * (targets.shape[1] - 1) * targets.shape[2]
+    for epoch in range(start, train.mtrnn_epochs):
+        optimizer.zero_grad(set_to_none=True)
+        loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train).sum()
+        loss.backward()
+        optimizer.step()
+        curve.append(float(loss.detach()), values_per_epoch)
+        modules = {"mtrnn.weight": mtrnn.weight, "mtrnn.bias": mtrnn.bias,
+                   "latent.initial_slow_states": slow_table}
+        state.save_if_due(epoch + 1, epoch + 1 == train.mtrnn_epochs, modules, optimizer, curve)
+        report(ProgressEvent("mtrnn", epoch + 1, train.mtrnn_epochs, curve.per_value[-1]))
+    return mtrnn, slow_table.detach(), curve

@@ -1,0 +1,151 @@
+"""Training on two synthetic families: Cs(0) self-organises, and runs resume exactly."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from toolsense.model.checkpoint import load_model
+from toolsense.model.config import Modalities, preset
+from toolsense.model.sequences import SequenceFormatError
+from toolsense.model.training import (ProgressEvent, TrainingStateError, rich_progress,
+                                      train_model)
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_training_separates_the_two_families_in_cs0(tiny_trained) -> None:
+    codes = tiny_trained.model.latent_codes
+    assert [c.ingredient for c in codes] == [s.ingredient for s in tiny_trained.sequences]
+    table = np.array([c.initial_slow_state for c in codes])
+    families = [table[[c.ingredient == name for c in codes]] for name in ("rice", "bacon")]
+    centroids = [f.mean(axis=0) for f in families]
+    between = np.linalg.norm(centroids[0] - centroids[1])
+    within = max(np.linalg.norm(f - c, axis=1).max() for f, c in zip(families, centroids))
+    print(f"Cs(0): centroid distance {between:.3f}, largest spread {within:.3f}")
+    # Margin: the families' centres are more than 5 times the largest spread apart.
+    assert between > 0.1 and between > 5 * within
+
+
+def test_both_losses_fall(tiny_trained) -> None:
+    curves = tiny_trained.model.curves
+    assert len(curves.cae_loss) == 3 and len(curves.mtrnn_loss) == 300
+    assert curves.cae_loss[-1] < curves.cae_loss[0]
+    assert curves.mtrnn_loss_per_value[-1] < 0.1 * curves.mtrnn_loss_per_value[0]
+
+
+def test_a_reloaded_model_predicts_identically(tiny_trained) -> None:
+    trained = tiny_trained.model
+    loaded = load_model(tiny_trained.directory, device="cpu")
+    sequence = tiny_trained.sequences[1]
+    io_trained, io_loaded = trained.io_matrix(sequence), loaded.io_matrix(sequence)
+    np.testing.assert_array_equal(io_trained, io_loaded)
+    table = trained.initial_slow_states()
+    assert torch.equal(loaded.initial_slow_states(), table)
+    for alpha in (0.8, 1.0):
+        first = trained.rollout(table[1:2], io_trained, alpha).predictions
+        second = loaded.rollout(table[1:2], io_loaded, alpha).predictions
+        assert torch.equal(first, second)
+    assert torch.equal(trained.perception_losses(table, io_trained[:15]),
+                       loaded.perception_losses(table, io_loaded[:15]))
+    restored = loaded.split_io(io_loaded)
+    np.testing.assert_allclose(restored["motor"], sequence.joints, atol=1e-5)
+
+
+def test_the_learned_cs0_of_a_sequence_explains_it_best(tiny_trained) -> None:
+    model = tiny_trained.model
+    table = model.initial_slow_states()
+    for index in (0, 1):
+        observed = model.io_matrix(tiny_trained.sequences[index])[:20]
+        losses = model.perception_losses(table, observed)
+        own_family = [i for i, c in enumerate(model.latent_codes)
+                      if c.ingredient == model.latent_codes[index].ingredient]
+        assert int(losses.argmin()) in own_family
+
+
+def test_a_finished_model_is_returned_without_training_again(tiny_trained) -> None:
+    events: list[ProgressEvent] = []
+    again = train_model(tiny_trained.sequences, preset("tiny"), tiny_trained.directory,
+                        events.append)
+    assert events == []
+    assert torch.equal(again.mtrnn.weight, tiny_trained.model.mtrnn.weight)
+    other = dataclasses.replace(preset("tiny"), train=dataclasses.replace(
+        preset("tiny").train, seed=1))
+    with pytest.raises(TrainingStateError, match="another configuration"):
+        train_model(tiny_trained.sequences, other, tiny_trained.directory)
+
+
+def test_interrupted_training_resumes_to_the_same_model(tmp_path, make_sequences) -> None:
+    base = preset("tiny")
+    config = dataclasses.replace(base, train=dataclasses.replace(
+        base.train, mtrnn_epochs=60, checkpoint_every_s=0.0))
+    sequences = make_sequences(config.model.cae, per_family=2, length=24)
+    reference = train_model(sequences, config, tmp_path / "uninterrupted")
+
+    def interrupt_at(stage: str, epoch: int):
+        def callback(event: ProgressEvent) -> None:
+            if event.stage == stage and event.completed == epoch:
+                raise _Interrupt
+        return callback
+
+    out = tmp_path / "interrupted"
+    for stage, epoch in (("cae", 2), ("mtrnn", 25)):
+        with pytest.raises(_Interrupt):
+            train_model(sequences, config, out, interrupt_at(stage, epoch))
+    events: list[ProgressEvent] = []
+    resumed = train_model(sequences, config, out, events.append)
+    assert events[0] == ProgressEvent("encode", 1, len(sequences))
+    assert [e.completed for e in events if e.stage == "mtrnn"][0] == 26
+    assert torch.equal(resumed.mtrnn.weight, reference.mtrnn.weight)
+    assert torch.equal(resumed.initial_slow_states(), reference.initial_slow_states())
+    for a, b in zip(resumed.cae.state_dict().values(), reference.cae.state_dict().values()):
+        assert torch.equal(a, b)
+    assert resumed.curves == reference.curves
+
+    changed = dataclasses.replace(config, train=dataclasses.replace(config.train,
+                                                                    mtrnn_epochs=61))
+    (out / "model.json").unlink()
+    with pytest.raises(TrainingStateError, match="cae.safetensors: field 'config'"):
+        train_model(sequences, changed, out)
+
+
+def test_an_input_set_without_images_trains_no_cae(tmp_path, make_sequences) -> None:
+    config = preset("tiny", Modalities(image=False, force=True, tactile=True))
+    sequences = make_sequences(config.model.cae, per_family=2, length=20)
+    model = train_model(sequences, dataclasses.replace(config, train=dataclasses.replace(
+        config.train, mtrnn_epochs=20)), tmp_path)
+    assert model.cae is None and model.config.model.io_size == 18
+    loaded = load_model(tmp_path, modalities=config.model.modalities)
+    assert loaded.cae is None
+    np.testing.assert_array_equal(loaded.io_matrix(sequences[0]), model.io_matrix(sequences[0]))
+    with pytest.raises(ValueError, match="without the image modality"):
+        loaded.encode_images(sequences[0].image)
+
+
+def test_malformed_sequences_are_refused(tmp_path, make_sequences) -> None:
+    config = preset("tiny")
+    good = make_sequences(config.model.cae, per_family=1, length=12)
+    short = make_sequences(config.model.cae, per_family=1, length=10)[:1]
+    with pytest.raises(SequenceFormatError, match="same length"):
+        train_model(good + short, config, tmp_path)
+    bad_image = dataclasses.replace(good[0], image=good[0].image.astype(np.float32))
+    with pytest.raises(SequenceFormatError, match=r"sequence 0 \(family0-0\)\.image"):
+        train_model([bad_image], config, tmp_path)
+    force = good[1].force.copy()
+    force[3, 2] = np.nan
+    with pytest.raises(SequenceFormatError, match=r"\.force: contains NaN"):
+        train_model([good[0], dataclasses.replace(good[1], force=force)], config, tmp_path)
+    with pytest.raises(SequenceFormatError, match="none given"):
+        train_model([], config, tmp_path)
+
+
+def test_rich_progress_accepts_events() -> None:
+    with rich_progress() as callback:
+        callback(ProgressEvent("cae", 1, 2, 0.5))
+        callback(ProgressEvent("cae", 2, 2, 0.25))
+        callback(ProgressEvent("encode", 1, 1))
