@@ -34,10 +34,13 @@ class WorldConfig:
     solver: str = "PGS"
     solver_iterations: int = 20
     solver_tolerance: float = 1e-6
-    # Friction-only post-pass: without it soft contacts let a held handle creep ~2 cm over a
-    # 14 s stir; 3 passes cut that to a few mm at no measurable cost.
-    noslip_iterations: int = 3
-    impratio: float = 3.0
+    # Friction-only post-pass after the main solver: without it soft contacts let a held handle
+    # creep ~2 cm over a 14 s stir and roll in the fingers; costs ~10 % at 120 particles.
+    noslip_iterations: int = 10
+    # Friction-to-normal impedance ratio: high values make friction nearly hard. With 3 a ladle
+    # held at 40 N rolled ~40 deg about its handle in 2 s; with 30 (and the noslip pass) it holds
+    # within ~3 deg at 20-40 N, swings at 10 N and drops at 5 N under a 120 g load.
+    impratio: float = 30.0
     control_hz: float = 10.0
     sensor_hz: float = 40.0
     image_width: int = 128

@@ -60,8 +60,14 @@ class ArmIK:
         return Pose(data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy())
 
     def solve(self, target: Pose, initial: np.ndarray, *, tolerance: float = 1e-3,
-              rotation_tolerance: float = 1e-2, max_iterations: int = 300, dt: float = 0.05) -> np.ndarray:
-        """Arm joint angles reaching ``target`` from ``initial``; raises IKError if out of reach."""
+              rotation_tolerance: float = 1e-2, max_iterations: int = 300, dt: float = 0.05,
+              accept: float = 5.0) -> np.ndarray:
+        """Arm joint angles reaching ``target`` from ``initial``.
+
+        Iterates until within tolerance; after ``max_iterations`` a residual up to ``accept`` times
+        the tolerances is still returned (a path sample a millimetre off is harmless), anything
+        worse raises IKError.
+        """
         q = np.zeros(self.model.nq)
         q[self.arm_qpos] = initial
         self.configuration.update(q)
@@ -75,5 +81,7 @@ class ArmIK:
                                      damping=1e-3, limits=self.limits)
             self.configuration.integrate_inplace(velocity, dt)
         error = self.task.compute_error(self.configuration)
+        if np.linalg.norm(error[:3]) < accept * tolerance and np.linalg.norm(error[3:]) < accept * rotation_tolerance:
+            return self.configuration.q[self.arm_qpos].copy()
         raise IKError(f"grip point cannot reach {np.round(target.position, 3).tolist()}: "
                       f"residual {np.linalg.norm(error[:3]) * 1000:.1f} mm, {np.linalg.norm(error[3:]):.3f} rad")

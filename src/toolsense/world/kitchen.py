@@ -15,13 +15,13 @@ import mujoco
 import numpy as np
 
 from .config import WorldConfig
-from .geometry import quat_to_mat, mat_to_quat
+from .geometry import mat_to_quat
 from .ingredients import Ingredient, Kind
 from .motions import StirSettings, stir_joint_targets
 from .scene import (
-    ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, HANDLE_HALF, LADLE_CUP_DEPTH, LADLE_CUP_RADIUS,
-    LADLE_HANDLE_BELOW_GRIP, TOOLS, TURNER_BLADE, KitchenLayout, build_spec, hanging_tool_position,
-    ingredient_extent, turner_blade_axes,
+    ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, GRASP_IN_GRIPPER, HANDLE_HALF, LADLE_CUP_DEPTH,
+    LADLE_CUP_RADIUS, TOOLS, TURNER_BLADE, TURNER_BLADE_START, KitchenLayout, build_spec,
+    ingredient_extent, rest_pose, ladle_cup_frame, turner_blade_axes,
 )
 
 
@@ -131,7 +131,8 @@ class Kitchen:
         mujoco.mj_forward(m, d)
         self.place_tool_in_hand("spatula")
         for tool in ("ladle", "turner"):
-            self._set_free_pose(tool, hanging_tool_position(self.layout, tool), np.array([1.0, 0, 0, 0]))
+            position, rotation = rest_pose(self.layout, tool)
+            self._set_free_pose(tool, position, mat_to_quat(rotation))
         self._place_ingredient(rng)
         # Tighten the grip gradually while everything settles: a sudden squeeze shoots a light tool out.
         gentle = self._command.copy()
@@ -143,7 +144,7 @@ class Kitchen:
         return self.observe(self._sample_sensors(), render=self.config.render)
 
     def place_tool_in_hand(self, tool: str) -> None:
-        """Put ``tool`` between the open fingers at the grip point, aligned with the gripper.
+        """Put ``tool`` between the fingers at the grip point, in its grasp (``GRASP_IN_GRIPPER``).
 
         Used at reset for the spatula (the robot starts holding it) and by tests that need a tool
         already held; the fingers then close on it and only friction holds it from there on.
@@ -152,10 +153,32 @@ class Kitchen:
         mujoco.mj_forward(m, d)
         site = m.site("grip_point").id
         position = d.site_xpos[site].copy()
-        rotation = d.site_xmat[site].reshape(3, 3)
+        rotation = d.site_xmat[site].reshape(3, 3) @ GRASP_IN_GRIPPER[tool]
         self._set_free_pose(tool, position, mat_to_quat(rotation))
         d.qpos[self._finger_qpos] = HANDLE_HALF[1] - 0.0001
         mujoco.mj_forward(m, d)
+
+    @property
+    def arm_angles(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qpos].copy()
+
+    @property
+    def command(self) -> np.ndarray:
+        """The last action sent (what the actuators are tracking now)."""
+        return self._command.copy()
+
+    def set_ingredient_positions(self, positions: np.ndarray) -> None:
+        """Put ingredient bodies at ``positions`` (N, 3), at rest: for building test situations."""
+        positions = np.asarray(positions, dtype=float)
+        if positions.shape != (self.count, 3):
+            raise ValueError(f"expected positions of shape ({self.count}, 3), got {positions.shape}")
+        for index, position in enumerate(positions):
+            adr = self._ingredient_qpos[index]
+            self.data.qpos[adr:adr + 3] = position
+            self.data.qpos[adr + 3:adr + 7] = [1, 0, 0, 0]
+            dof = self.model.jnt_dofadr[self.model.body_jntadr[self._ingredient_body[index]]]
+            self.data.qvel[dof:dof + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
 
     def stir_action(self, t: int) -> np.ndarray:
         """Action for step ``t`` (0-based) of the fixed stirring motion."""
@@ -320,17 +343,17 @@ class Kitchen:
     def _in_ladle_cup(self, positions: np.ndarray, extent: float) -> np.ndarray:
         origin, rot = self.tool_pose("ladle")
         local = (positions - origin) @ rot  # into the tool frame
-        # the cup frame: bottom centre behind the handle, opening along tool +x
-        cup_centre = np.array([-HANDLE_HALF[0] - 0.002, 0.0, -LADLE_HANDLE_BELOW_GRIP - LADLE_CUP_RADIUS])
-        rel = local - cup_centre
-        radial = np.hypot(rel[:, 1], rel[:, 2])
-        return (rel[:, 0] > -0.005) & (rel[:, 0] < LADLE_CUP_DEPTH + extent) & (radial < LADLE_CUP_RADIUS + 0.01)
+        bottom, opening = ladle_cup_frame()
+        rel = local - bottom
+        height = rel @ opening
+        radial = np.linalg.norm(rel - np.outer(height, opening), axis=1)
+        return (height > -0.005) & (height < LADLE_CUP_DEPTH + extent) & (radial < LADLE_CUP_RADIUS + 0.01)
 
     def _on_turner_blade(self, positions: np.ndarray, extent: float) -> np.ndarray:
         origin, rot = self.tool_pose("turner")
         local = (positions - origin) @ rot
         along, normal = turner_blade_axes()
-        rel = local - np.array([0.0, 0.0, -0.15])
+        rel = local - TURNER_BLADE_START
         s = rel @ along
         height = rel @ normal
         return (s > -0.01) & (s < TURNER_BLADE[0] + 0.01) & (np.abs(rel[:, 1]) < TURNER_BLADE[1] / 2 + 0.01) & \
@@ -344,7 +367,7 @@ class Kitchen:
         for tool in TOOLS:
             pos, _ = self.tool_pose(tool)
             positions[tool] = pos
-            on_rack[tool] = bool(np.linalg.norm(pos - hanging_tool_position(self.layout, tool)) < 0.02) if tool != "spatula" else False
+            on_rack[tool] = bool(np.linalg.norm(pos - rest_pose(self.layout, tool)[0]) < 0.02) if tool != "spatula" else False
         per_body = 1.0 if self.ingredient.kind is Kind.BLOCK else self.ingredient.parcel_volume_ml(
             self.config.packing_fraction, self.config.particle_radius_scale)
         return GroundTruth(self.held_tool(), positions, on_rack, self.ingredient_positions(), counts, per_body,

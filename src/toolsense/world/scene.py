@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from .config import WorldConfig
-from .geometry import look_at_xyaxes, quat_axis_angle, quat_mul
+from .geometry import look_at_xyaxes, mat_to_quat, quat_axis_angle, quat_mul
 from .ingredients import Ingredient
 
 FIXTURE, ITEM, ROBOT = 1, 2, 4
@@ -34,12 +34,12 @@ TOOLS = ("ladle", "turner", "spatula")
 NEXTAGE_CHEST_HEIGHT = 0.267
 NEXTAGE_ARM = (
     # name, offset from parent, axis, range, armature, position gain, damping gain
-    ("rarm_joint0", (0.04, -0.135, 0.1015), (0, 0, 1), (-1.53, 1.53), 0.10, 600.0, 60.0),
-    ("rarm_joint1", (0.0, 0.0, 0.066), (0, 1, 0), (-2.44, 1.05), 0.10, 600.0, 60.0),
-    ("rarm_joint2", (0.0, -0.095, -0.25), (0, 1, 0), (-2.75, 1.0), 0.08, 400.0, 40.0),
-    ("rarm_joint3", (0.1805, 0.0, -0.03), (1, 0, 0), (-2.87, 2.87), 0.03, 150.0, 12.0),
-    ("rarm_joint4", (0.1495, 0.0, 0.0), (0, 1, 0), (-1.75, 1.75), 0.03, 150.0, 12.0),
-    ("rarm_joint5", (0.0, 0.0, -0.1335), (0, 0, 1), (-2.84, 2.84), 0.02, 100.0, 8.0),
+    ("rarm_joint0", (0.04, -0.135, 0.1015), (0, 0, 1), (-1.53, 1.53), 0.10, 1500.0, 120.0),
+    ("rarm_joint1", (0.0, 0.0, 0.066), (0, 1, 0), (-2.44, 1.05), 0.10, 1500.0, 120.0),
+    ("rarm_joint2", (0.0, -0.095, -0.25), (0, 1, 0), (-2.75, 1.0), 0.08, 1000.0, 80.0),
+    ("rarm_joint3", (0.1805, 0.0, -0.03), (1, 0, 0), (-2.87, 2.87), 0.03, 300.0, 20.0),
+    ("rarm_joint4", (0.1495, 0.0, 0.0), (0, 1, 0), (-1.75, 1.75), 0.03, 300.0, 20.0),
+    ("rarm_joint5", (0.0, 0.0, -0.1335), (0, 0, 1), (-2.84, 2.84), 0.02, 200.0, 14.0),
 )
 NEXTAGE_LINK_RADII = (0.05, 0.045, 0.04, 0.035, 0.03, 0.03)
 NEXTAGE_LINK_MASSES = (1.2, 1.6, 1.2, 0.9, 0.6, 0.4)
@@ -52,33 +52,34 @@ class KitchenLayout:
     table_height: float = 0.70
     table_center: tuple[float, float] = (0.45, -0.05)
     table_half: tuple[float, float] = (0.32, 0.55)
-    waist_height: float = 0.88
-    pot_center: tuple[float, float] = (0.43, -0.08)
+    waist_height: float = 0.72  # shoulder about 0.45 m above the table, as at a Nextage workbench
+    pot_center: tuple[float, float] = (0.47, -0.08)
     pot_radius: float = 0.09
     pot_height: float = 0.08
-    bowl_center: tuple[float, float] = (0.40, 0.16)
+    bowl_center: tuple[float, float] = (0.45, 0.16)
     bowl_radius: float = 0.08
     bowl_height: float = 0.05
-    rack_x: float = 0.42
-    rack_y: tuple[float, float] = (-0.26, -0.50)
-    rack_bar_height: float = 0.38  # above the table
-    ladle_hang_y: float = -0.31
-    turner_hang_y: float = -0.43
+    # The rack: each tool rests at a fixed place in its working attitude, its working end (cup,
+    # blade) on a small platform, its handle in a notched post, rising toward the robot.
+    rack_x: float = 0.50  # x of the tools' working points at rest
+    ladle_rest_y: float = -0.31
+    turner_rest_y: float = -0.43
+    rack_platform_height: float = 0.03  # above the table
     spatula_parking: tuple[float, float, float] = (0.0, -0.65, 0.05)
     head_eye: tuple[float, float, float] = (0.09, -0.035, 0.0)  # right eye, from the head joint
-    camera_target: tuple[float, float, float] = (0.44, -0.02, 0.0)  # on the table surface
+    camera_target: tuple[float, float, float] = (0.48, -0.04, 0.0)  # on the table surface
     camera_fovy: float = 58.0
 
-    def hang_y(self, tool: str) -> float:
-        return {"ladle": self.ladle_hang_y, "turner": self.turner_hang_y}[tool]
+    def rest_y(self, tool: str) -> float:
+        return {"ladle": self.ladle_rest_y, "turner": self.turner_rest_y}[tool]
 
     @property
     def pot_bottom_z(self) -> float:
         return self.table_height + 0.006
 
     @property
-    def bar_z(self) -> float:
-        return self.table_height + self.rack_bar_height
+    def platform_z(self) -> float:
+        return self.table_height + self.rack_platform_height
 
     @property
     def head_position(self) -> np.ndarray:
@@ -167,23 +168,16 @@ def _add_fixtures(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
                      flare=0.25, rgba=(0.92, 0.92, 0.95, 1), group=(FIXTURE, ITEM), mass_total=None,
                      bottom_thickness=0.008)
 
-    rack = world.add_body(name="rack", pos=[layout.rack_x, 0.0, layout.table_height])
-    y0, y1 = layout.rack_y
-    for y, name in ((y0, "rack_post_left"), (y1, "rack_post_right")):
-        _geom(rack, mujoco.mjtGeom.mjGEOM_BOX, (0.01, 0.01, layout.rack_bar_height / 2),
-              pos=(0.016, y, layout.rack_bar_height / 2), rgba=(0.3, 0.3, 0.32, 1), name=name)
-    bar_centre_y = (y0 + y1) / 2
-    _geom(rack, mujoco.mjtGeom.mjGEOM_CAPSULE, (0.006, abs(y1 - y0) / 2),
-          pos=(0.016, bar_centre_y, layout.rack_bar_height), quat=quat_axis_angle((1, 0, 0), math.pi / 2),
-          rgba=(0.3, 0.3, 0.32, 1), name="rack_bar", friction=(0.4, 0.005, 0.0001))
+    for tool in ("ladle", "turner"):
+        _add_rack_place(world, layout, tool)
 
     spec.worldbody.add_light(pos=[0.3, 0.0, 2.2], dir=[0.1, 0.0, -1.0], diffuse=[0.75, 0.75, 0.75], castshadow=False)
 
 
 # --- tools -------------------------------------------------------------------------------------
-# Tool frame: origin at the grasp point on the handle, handle along +z (grip end up), as the tool
-# hangs on the rack. Handles are round (capsules, 14 mm across): a flat box squeezed between flat
-# pads gets corner contacts whose tilted normals squirt it out of the grip.
+# Tool frame: origin at the grasp point on the handle, handle along +z toward its grip end.
+# Handles are round (capsules, 14 mm across): a flat box squeezed between flat pads gets corner
+# contacts whose tilted normals squirt it out of the grip.
 
 HANDLE_RADIUS = 0.007
 HANDLE_HALF = (HANDLE_RADIUS, HANDLE_RADIUS)
@@ -204,55 +198,71 @@ def _tool_body(spec: mujoco.MjSpec, name: str, pos, quat=(1, 0, 0, 0)) -> mujoco
     return body
 
 
-def _handle_and_hook(body: mujoco.MjsBody, name: str, below: float, above: float, rgba, mass: float) -> None:
-    item = (ITEM, FIXTURE | ITEM | ROBOT)
-    length = below + above
-    _geom(body, mujoco.mjtGeom.mjGEOM_CAPSULE, (HANDLE_RADIUS, length / 2 - HANDLE_RADIUS), pos=(0, 0, (above - below) / 2),
-          rgba=rgba, group=item, name=f"{name}_handle", friction=TOOL_GRIP_FRICTION, mass=mass, condim=4)
-    # The hook: a top plate over the rack bar and a tip behind it, so the tool hangs on the bar
-    # and comes off only when lifted.
-    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.018, HANDLE_HALF[1], 0.003), pos=(0.014, 0, above + 0.003),
-          rgba=rgba, group=item, name=f"{name}_hook_top", mass=0.005)
-    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.003, HANDLE_HALF[1], 0.008), pos=(0.029, 0, above - 0.005),
-          rgba=rgba, group=item, name=f"{name}_hook_tip", mass=0.003)
+HANDLE_ABOVE_GRIP = 0.04
 
 
-HOOK_ABOVE_GRIP = 0.07
-# rack bar centre relative to the tool frame when the tool hangs
-HOOK_BAR_OFFSET = np.array([0.016, 0.0, HOOK_ABOVE_GRIP - 0.0062])
+def _handle(body: mujoco.MjsBody, name: str, below: float, rgba, mass: float) -> None:
+    length = below + HANDLE_ABOVE_GRIP
+    _geom(body, mujoco.mjtGeom.mjGEOM_CAPSULE, (HANDLE_RADIUS, length / 2 - HANDLE_RADIUS),
+          pos=(0, 0, (HANDLE_ABOVE_GRIP - below) / 2), rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT),
+          name=f"{name}_handle", friction=TOOL_GRIP_FRICTION, mass=mass, condim=4)
 
 
-def _add_ladle(spec: mujoco.MjSpec, pos) -> None:
-    body = _tool_body(spec, "ladle", pos)
+LADLE_LEVEL_ELEVATION = math.radians(40.0)  # handle elevation at which the cup is level
+
+
+def tool_rotation(elevation: float, yaw: float = 0.0) -> np.ndarray:
+    """World rotation of a tool whose handle rises back toward the robot at ``elevation``.
+
+    Elevation 90 deg would stand the handle upright; the tool frame's z runs along the handle
+    toward its grip end. ``yaw`` turns the whole tool about the vertical.
+    """
+    from .geometry import quat_to_mat
+
+    pitch = quat_to_mat(quat_axis_angle((0, 1, 0), -(math.pi / 2 - elevation)))
+    turn = quat_to_mat(quat_axis_angle((0, 0, 1), yaw))
+    return turn @ pitch
+
+
+def ladle_cup_frame() -> tuple[np.ndarray, np.ndarray]:
+    """(bottom centre, opening axis) of the ladle cup in the tool frame.
+
+    The cup is set at an angle to the handle, as on a real ladle, so that it is level when the
+    handle rises at ``LADLE_LEVEL_ELEVATION``; its rim meets the handle's lower end.
+    """
+    beta = LADLE_LEVEL_ELEVATION
+    opening = np.array([math.cos(beta), 0.0, math.sin(beta)])
+    toward_handle = np.array([-math.sin(beta), 0.0, math.cos(beta)])
+    handle_end = np.array([0.0, 0.0, -LADLE_HANDLE_BELOW_GRIP])
+    bottom = handle_end - LADLE_CUP_DEPTH * opening - (LADLE_CUP_RADIUS + 0.004) * toward_handle
+    return bottom, opening
+
+
+def _add_ladle(spec: mujoco.MjSpec, pos, quat) -> None:
+    body = _tool_body(spec, "ladle", pos, quat)
     rgba = (0.75, 0.77, 0.8, 1)
-    _handle_and_hook(body, "ladle", LADLE_HANDLE_BELOW_GRIP, HOOK_ABOVE_GRIP, rgba, mass=0.03)
-    # Cup opening faces +x while hanging, so with the handle tilted back toward the robot the cup
-    # is in front and opens upward.
-    cup_quat = quat_axis_angle((0, 1, 0), math.pi / 2)
-    cup_pos = (-HANDLE_HALF[0] - 0.002, 0.0, -LADLE_HANDLE_BELOW_GRIP - LADLE_CUP_RADIUS)
+    _handle(body, "ladle", LADLE_HANDLE_BELOW_GRIP, rgba, mass=0.03)
+    bottom, opening = ladle_cup_frame()
+    cup_quat = quat_axis_angle((0, 1, 0), math.pi / 2 - LADLE_LEVEL_ELEVATION)  # z onto the opening axis
     _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=0.003, segments=12,
                      flare=0.2, rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), mass_total=0.045,
-                     frame_quat=cup_quat, frame_pos=cup_pos, friction=(0.5, 0.005, 0.0001))
+                     frame_quat=cup_quat, frame_pos=bottom, friction=(0.5, 0.005, 0.0001))
 
 
 def turner_blade_axes() -> tuple[np.ndarray, np.ndarray]:
-    """(along-blade direction, blade normal) in the tool frame."""
+    """(along-blade direction, blade normal) in the tool frame: flat at ``TURNER_ELEVATION``."""
     beta = TURNER_ELEVATION
     return np.array([math.sin(beta), 0.0, -math.cos(beta)]), np.array([math.cos(beta), 0.0, math.sin(beta)])
 
 
-def _add_turner(spec: mujoco.MjSpec, pos) -> None:
-    body = _tool_body(spec, "turner", pos)
+def _add_turner(spec: mujoco.MjSpec, pos, quat) -> None:
+    body = _tool_body(spec, "turner", pos, quat)
     rgba = (0.2, 0.2, 0.22, 1)
-    below = 0.15
-    _handle_and_hook(body, "turner", below, HOOK_ABOVE_GRIP, rgba, mass=0.03)
     along, normal = turner_blade_axes()
-    start = np.array([0.0, 0.0, -below])
+    start = TURNER_BLADE_START
     length, width = TURNER_BLADE
     slat_width = (width - (TURNER_SLATS - 1) * TURNER_SLOT_WIDTH) / TURNER_SLATS
     rot = np.column_stack([along, np.array([0.0, 1.0, 0.0]), normal])  # slat frame: x along, z normal
-    from .geometry import mat_to_quat
-
     slat_quat = mat_to_quat(rot)
     for k in range(TURNER_SLATS):
         y = -width / 2 + slat_width / 2 + k * (slat_width + TURNER_SLOT_WIDTH)
@@ -263,6 +273,14 @@ def _add_turner(spec: mujoco.MjSpec, pos) -> None:
     # the crossbar joining the slats to the handle
     _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=start + along * 0.006, quat=slat_quat,
           rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), name="turner_neck", mass=0.01)
+
+
+TURNER_BLADE_START = np.array([0.0, 0.0, -0.15])
+
+
+def turner_blade_centre() -> np.ndarray:
+    along, _ = turner_blade_axes()
+    return TURNER_BLADE_START + along * TURNER_BLADE[0] / 2
 
 
 SPATULA_BLADE_HALF = (0.028, 0.0025, 0.035)
@@ -283,10 +301,58 @@ def _add_spatula(spec: mujoco.MjSpec, pos) -> None:
           name="spatula_blade", mass=0.03)
 
 
-def hanging_tool_position(layout: KitchenLayout, tool: str) -> np.ndarray:
-    """Tool-frame origin (grasp point) when the tool hangs on its rack place."""
-    bar = np.array([layout.rack_x + 0.016, layout.hang_y(tool), layout.bar_z])
-    return bar - HOOK_BAR_OFFSET
+# How each tool sits in the hand: its frame expressed in the grip-point frame (columns are the
+# tool's axes). The spatula hangs straight down from the hand (handle along the gripper's z, into
+# the palm). Ladle and turner are taken from above off the rack: the handle lies across the
+# fingers along the gripper's x, its grip end toward the robot, the working end beyond.
+_OVERHAND = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+GRASP_IN_GRIPPER = {"spatula": np.eye(3), "ladle": _OVERHAND, "turner": _OVERHAND}
+LEVEL_ELEVATION = {"ladle": LADLE_LEVEL_ELEVATION, "turner": TURNER_ELEVATION}
+
+
+def working_point(tool: str) -> np.ndarray:
+    """The point of the tool that does the work (cup centre, blade centre), in the tool frame."""
+    if tool == "ladle":
+        bottom, opening = ladle_cup_frame()
+        return bottom + opening * (LADLE_CUP_DEPTH / 2)
+    if tool == "turner":
+        return turner_blade_centre()
+    return np.array([0.0, 0.0, -SPATULA_HANDLE_BELOW_GRIP - SPATULA_BLADE_HALF[2]])
+
+
+RACK_POST_AT = 0.08  # the handle rests on its post this far from the grip point
+
+
+def rest_pose(layout: KitchenLayout, tool: str) -> tuple[np.ndarray, np.ndarray]:
+    """(position, rotation) of a tool's frame at its rack place: level, working end on the platform."""
+    rotation = tool_rotation(LEVEL_ELEVATION[tool])
+    if tool == "ladle":
+        lowest = LADLE_CUP_DEPTH / 2 + 0.003 + 0.0005  # working point above the cup's outer bottom
+    else:
+        lowest = 0.0012 + 0.001
+    point = np.array([layout.rack_x, layout.rest_y(tool), layout.platform_z + lowest])
+    return point - rotation @ working_point(tool), rotation
+
+
+def _add_rack_place(world: mujoco.MjsBody, layout: KitchenLayout, tool: str) -> None:
+    rgba = (0.3, 0.3, 0.32, 1)
+    y = layout.rest_y(tool)
+    h = layout.rack_platform_height
+    _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (0.055, 0.055, h / 2), pos=(layout.rack_x, y, layout.table_height + h / 2),
+          rgba=rgba, name=f"rack_{tool}_platform")
+    position, rotation = rest_pose(layout, tool)
+    under = position + rotation @ np.array([0.0, 0.0, -RACK_POST_AT])
+    # the inclined handle's underside above the post's flat top, which is 2 * post_x wide
+    post_x = 0.002
+    slope = math.tan(LEVEL_ELEVATION[tool])
+    top = under[2] - HANDLE_RADIUS / math.cos(LEVEL_ELEVATION[tool]) - slope * post_x - 0.0005
+    post_half = (top - layout.table_height) / 2
+    _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (post_x, 0.004, post_half), pos=(under[0], y, layout.table_height + post_half),
+          rgba=rgba, name=f"rack_{tool}_post")
+    for side in (-1.0, 1.0):  # the notch that keeps the handle from rolling off the post
+        _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (0.006, 0.003, 0.006),
+              pos=(under[0], y + side * (HANDLE_RADIUS + 0.0045), top + 0.004), rgba=rgba,
+              name=f"rack_{tool}_notch{int(side > 0)}")
 
 
 # --- robot -------------------------------------------------------------------------------------
@@ -294,6 +360,7 @@ def hanging_tool_position(layout: KitchenLayout, tool: str) -> np.ndarray:
 GRIPPER_OFFSET = 0.03  # flange plate below the last joint
 FINGER_HALF = (0.012, 0.006, 0.016)  # 3.2 cm pads: short enough that a heavy load can twist the tool
 FINGER_MAX_TRAVEL = 0.045
+PALM_CLEARANCE = 0.012  # pads start this far below the palm: a handle in the fingers never touches it
 PAD_FRICTION = (0.9, 0.01, 0.0001)
 FINGER_GAIN = 6000.0
 FINGER_DAMPING = 150.0  # a squeeze of 25 N closes at ~0.17 m/s, as a geared gripper would
@@ -346,12 +413,16 @@ def _add_robot(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
         parent = link
 
     gripper = parent.add_body(name="gripper", pos=[0, 0, -GRIPPER_OFFSET])
+    # The controller carries the robot's own weight (gravity compensation, as on the real arm);
+    # the wrist sensor still reads the gripper's weight, an offset that normalisation removes.
+    gripper.gravcomp = 1.0
     gripper.add_site(name="wrist_ft", pos=[0, 0, 0], size=[0.01, 0.01, 0.01])
     _geom(gripper, mujoco.mjtGeom.mjGEOM_BOX, (0.022, 0.055, 0.014), pos=(0, 0, -0.014),
           rgba=(0.25, 0.25, 0.28, 1), group=robot_geom, name="palm", mass=0.35)
-    finger_z = -0.028 - FINGER_HALF[2]
+    finger_z = -0.028 - FINGER_HALF[2] - PALM_CLEARANCE
     for side, sign in (("left", 1.0), ("right", -1.0)):
         finger = gripper.add_body(name=f"finger_{side}", pos=[0, sign * FINGER_HALF[1], finger_z])
+        finger.gravcomp = 1.0
         joint = finger.add_joint(name=f"finger_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, sign, 0])
         joint.range = [0.0, FINGER_MAX_TRAVEL]
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -469,9 +540,9 @@ def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: 
 
     _add_fixtures(spec, layout)
     _add_robot(spec, layout)
-    for tool in ("ladle", "turner"):
-        add = _add_ladle if tool == "ladle" else _add_turner
-        add(spec, hanging_tool_position(layout, tool))
+    for tool, add in (("ladle", _add_ladle), ("turner", _add_turner)):
+        position, rotation = rest_pose(layout, tool)
+        add(spec, position, mat_to_quat(rotation))
     _add_spatula(spec, layout.spatula_parking)
     _add_ingredient(spec, ingredient, count, config)
     return spec
