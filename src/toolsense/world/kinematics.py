@@ -85,3 +85,28 @@ class ArmIK:
             return self.configuration.q[self.arm_qpos].copy()
         raise IKError(f"grip point cannot reach {np.round(target.position, 3).tolist()}: "
                       f"residual {np.linalg.norm(error[:3]) * 1000:.1f} mm, {np.linalg.norm(error[3:]):.3f} rad")
+
+    def solve_near(self, target: Pose, previous: np.ndarray, seeds: list[np.ndarray] | None = None,
+                   **kwargs) -> np.ndarray:
+        """IK warm-started at ``previous``; if that fails, the solution nearest it from other seeds.
+
+        Differential IK from one start can stall at a joint limit although the pose is reachable
+        from another branch; the seeds (fixed, so results stay deterministic) find that branch.
+        """
+        try:
+            return self.solve(target, previous, **kwargs)
+        except IKError as first:
+            candidates = []
+            for seed in (seeds if seeds is not None else self.default_seeds()):
+                try:
+                    candidates.append(self.solve(target, seed, **kwargs))
+                except IKError:
+                    continue
+            if not candidates:
+                raise first
+            return min(candidates, key=lambda q: float(np.linalg.norm(q - previous)))
+
+    def default_seeds(self) -> list[np.ndarray]:
+        rng = np.random.default_rng(12345)
+        low, high = self.model.jnt_range[:6, 0], self.model.jnt_range[:6, 1]
+        return [np.zeros(6)] + [rng.uniform(0.6 * low, 0.6 * high) for _ in range(12)]

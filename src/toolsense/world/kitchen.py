@@ -405,16 +405,20 @@ class Kitchen:
                 d.qpos[adr:adr + 3] = pos
                 d.qpos[adr + 3:adr + 7] = [1, 0, 0, 0]
         else:
-            half_diag = float(np.linalg.norm(self.ingredient.block_size[:2]) / 2)
-            room = max(lay.pot_radius - half_diag - 0.004, 0.0)
+            # Blocks lie side by side across the pot (along y), the group's position and each
+            # block's yaw seeded; the far half of the pot leaves a turner room to slide in.
+            size_x, size_y, size_z = self.ingredient.block_size
+            half_diag = 0.5 * math.hypot(size_x, size_y)
+            pitch = 2.0 * half_diag + 0.006
+            centre = np.array([cx + rng.uniform(0.0, 0.02), cy + rng.uniform(-0.015, 0.015)])
+            offsets = (np.arange(self.count) - (self.count - 1) / 2) * pitch
+            fits = np.all(np.hypot(centre[0] - cx, centre[1] + offsets - cy) + half_diag < lay.pot_radius - 0.004)
             for index in range(self.count):
-                radius = room * math.sqrt(rng.uniform(0.0, 1.0))
-                angle = rng.uniform(0.0, 2 * math.pi)
-                yaw = rng.uniform(-math.pi, math.pi)
-                pos = np.array([cx + radius * math.cos(angle), cy + radius * math.sin(angle),
-                                lay.pot_bottom_z + self.ingredient.block_size[2] / 2 + 0.003 + index * (self.ingredient.block_size[2] + 0.01)])
-                quat = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+                yaw = rng.uniform(-0.5, 0.5)
+                level = 0 if fits else index
+                y = centre[1] + (offsets[index] if fits else 0.0)
+                pos = np.array([centre[0], y, lay.pot_bottom_z + size_z / 2 + 0.003 + level * (size_z + 0.01)])
                 adr = self._ingredient_qpos[index]
                 d.qpos[adr:adr + 3] = pos
-                d.qpos[adr + 3:adr + 7] = quat
+                d.qpos[adr + 3:adr + 7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
         mujoco.mj_forward(self.model, d)

@@ -54,8 +54,8 @@ class KitchenLayout:
     table_half: tuple[float, float] = (0.32, 0.55)
     waist_height: float = 0.72  # shoulder about 0.45 m above the table, as at a Nextage workbench
     pot_center: tuple[float, float] = (0.47, -0.08)
-    pot_radius: float = 0.09
-    pot_height: float = 0.08
+    pot_radius: float = 0.10
+    pot_height: float = 0.065
     bowl_center: tuple[float, float] = (0.45, 0.16)
     bowl_radius: float = 0.08
     bowl_height: float = 0.05
@@ -186,8 +186,8 @@ LADLE_CUP_RADIUS = 0.035
 LADLE_CUP_DEPTH = 0.032
 LADLE_HANDLE_BELOW_GRIP = 0.17
 TURNER_ELEVATION = math.radians(35.0)  # handle elevation at which the blade lies flat
-TURNER_BLADE = (0.095, 0.092)  # length along the blade, width across (m)
-TURNER_SLATS = 4
+TURNER_BLADE = (0.08, 0.085)  # length along the blade, width across (m)
+TURNER_SLATS = 3
 TURNER_SLOT_WIDTH = 0.024  # wider than any grain parcel: grains and liquid fall through
 
 
@@ -258,6 +258,7 @@ def turner_blade_axes() -> tuple[np.ndarray, np.ndarray]:
 def _add_turner(spec: mujoco.MjSpec, pos, quat) -> None:
     body = _tool_body(spec, "turner", pos, quat)
     rgba = (0.2, 0.2, 0.22, 1)
+    _handle(body, "turner", -TURNER_BLADE_START[2], rgba, mass=0.03)
     along, normal = turner_blade_axes()
     start = TURNER_BLADE_START
     length, width = TURNER_BLADE

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from .kinematics import ArmIK, Pose
+from .kinematics import ArmIK, IKError, Pose
 from .scene import GRASP_IN_GRIPPER, KitchenLayout, rest_pose, tool_rotation, working_point
 
 
@@ -54,12 +54,23 @@ def plan(ik: ArmIK, start_q: np.ndarray, start_opening: float, start_grip: float
     for segment in segments:
         steps = max(1, int(round(segment.duration * control_hz)))
         slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([pose.rotation, segment.pose.rotation])))
-        for k in range(1, steps + 1):
-            s = _ease(k / steps)
-            target = Pose(pose.position + (segment.pose.position - pose.position) * s, slerp([s]).as_matrix()[0])
-            q = ik.solve(target, q, tolerance=1e-3, rotation_tolerance=1e-2)
-            actions.append(np.concatenate([q, [opening + (segment.opening - opening) * k / steps,
-                                               grip + (segment.grip - grip) * k / steps]]))
+        try:
+            path = []
+            q_k = q
+            for k in range(1, steps + 1):
+                s = _ease(k / steps)
+                target = Pose(pose.position + (segment.pose.position - pose.position) * s, slerp([s]).as_matrix()[0])
+                q_k = ik.solve(target, q_k, tolerance=1e-3, rotation_tolerance=1e-2)
+                path.append(q_k)
+        except IKError:
+            # The straight Cartesian path leaves the warm-started branch: move in joint space to
+            # the segment's end instead (still eased, so no step in the joint targets).
+            end = ik.solve_near(segment.pose, q, tolerance=1e-3, rotation_tolerance=1e-2)
+            path = [q + (end - q) * _ease(k / steps) for k in range(1, steps + 1)]
+        for k, q_k in enumerate(path, start=1):
+            actions.append(np.concatenate([q_k, [opening + (segment.opening - opening) * k / steps,
+                                                 grip + (segment.grip - grip) * k / steps]]))
+        q = path[-1]
         pose, opening, grip = segment.pose, segment.opening, segment.grip
     return np.array(actions)
 
