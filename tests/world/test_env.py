@@ -1,0 +1,47 @@
+"""The Gymnasium contract of toolsense/Kitchen-v0."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import toolsense.world  # noqa: F401  (registers the id)
+from toolsense.world import ENV_ID
+
+
+@pytest.fixture()
+def env():
+    environment = gym.make(ENV_ID, preset="tiny")
+    yield environment
+    environment.close()
+
+
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized space")  # physical units, by design
+def test_check_env_passes(env):
+    check_env(env.unwrapped, skip_render_check=False)
+
+
+def test_episode_runs_both_parts_and_reports_ground_truth(env):
+    obs, info = env.reset(seed=2, options={"ingredient": "bread", "amount": 1})
+    assert obs["image"].shape == (48, 64, 3) and obs["image"].dtype == np.uint8
+    assert {k: v.shape for k, v in obs.items() if k != "image"} == {"joints": (7,), "grip": (1,), "force": (6,), "tactile": (4,)}
+    assert info["right_tool"] == "turner" and info["phase"] == "stir"
+    unwrapped = env.unwrapped
+    steps = unwrapped.config.episode_steps
+    truncated = False
+    for t in range(steps):
+        action = unwrapped.stir_action(t) if t < unwrapped.config.stir_steps else unwrapped.stir_action(unwrapped.config.stir_steps - 1)
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert reward == 0.0 and not terminated
+    assert truncated and info["phase"] == "motion"
+    assert info["tool_positions"]["spatula"][2] < 0.2  # the spatula was taken away in the gap
+    assert set(info["location_counts"]) >= {"pot", "bowl", "ladle", "turner", "spilled"}
+
+
+def test_unknown_reset_option_and_ingredient_are_refused(env):
+    with pytest.raises(ValueError, match="unknown reset option 'colour'"):
+        env.reset(seed=0, options={"colour": "red"})
+    with pytest.raises(ValueError, match="unknown ingredient 'caviar'"):
+        env.reset(seed=0, options={"ingredient": "caviar"})
