@@ -43,7 +43,8 @@ def test_stirring_keeps_every_particle_in_the_pot_and_the_spatula_in_hand(catalo
         kitchen.close()
 
 
-def test_an_exploding_world_raises_instead_of_returning_garbage(catalogue, tiny):
+def test_an_exploding_world_raises_instead_of_returning_garbage(catalogue, tiny, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its own warning to MUJOCO_LOG.TXT in the working folder
     kitchen = Kitchen(catalogue["rice"], 300, tiny.replace(render=False))
     kitchen.reset(seed=0)
     body = kitchen.model.body("ingredient_0")
