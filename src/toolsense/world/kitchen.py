@@ -9,7 +9,8 @@ each 100 ms control step averaged; joints and camera are read once per control s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -76,6 +77,16 @@ class GroundTruth:
 LOCATIONS = ("pot", "bowl", "ladle", "turner", "spatula", "spilled", "elsewhere")
 
 
+@dataclass
+class StepTimings:
+    """Wall-clock seconds spent per part of ``Kitchen.step`` since the last reset (for benchmarks)."""
+
+    physics: float = 0.0
+    sensors: float = 0.0
+    render: float = 0.0
+    steps: int = 0
+
+
 class Kitchen:
     """The kitchen with one ingredient at one amount. Deterministic for a given reset seed."""
 
@@ -114,6 +125,7 @@ class Kitchen:
             self._tool_of_geom[m.geom_bodyid == self._tool_body[tool]] = index
         self._command = np.zeros(ACTION_SIZE)
         self.steps = 0
+        self.timings = StepTimings()
         # The spatula is held firmly: stirring a bed of grains twists it hard in the fingers.
         self.spatula_grip = config.max_grip_force
 
@@ -141,6 +153,7 @@ class Kitchen:
         self._advance(settle // 2, gentle, self._command)
         self._advance(settle - settle // 2, self._command, self._command)
         self.steps = 0
+        self.timings = StepTimings()
         return self.observe(self._sample_sensors(), render=self.config.render)
 
     def place_tool_in_hand(self, tool: str) -> None:
@@ -231,13 +244,22 @@ class Kitchen:
         total = per_sample * n_samples
         samples = np.zeros((n_samples, 10))
         k = 0
+        physics = sensors = 0.0
         for s in range(n_samples):
+            tick = time.perf_counter()
             for _ in range(per_sample):
                 k += 1
                 self._apply_command(start + (end - start) * k / total)
                 mujoco.mj_step(self.model, self.data)
+            tock = time.perf_counter()
             samples[s] = self._read_contact_sensors()
+            physics += tock - tick
+            sensors += time.perf_counter() - tock
+        tick = time.perf_counter()
         self._check_stable()
+        self.timings.physics += physics
+        self.timings.sensors += sensors + time.perf_counter() - tick
+        self.timings.steps += 1
         return samples
 
     def _read_contact_sensors(self) -> np.ndarray:
@@ -278,10 +300,13 @@ class Kitchen:
         )
 
     def render(self) -> np.ndarray:
+        tick = time.perf_counter()
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, self.config.image_height, self.config.image_width)
         self._renderer.update_scene(self.data, camera="head_camera")
-        return self._renderer.render().copy()
+        image = self._renderer.render().copy()
+        self.timings.render += time.perf_counter() - tick
+        return image
 
     def close(self) -> None:
         if self._renderer is not None:
