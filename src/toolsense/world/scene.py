@@ -211,17 +211,19 @@ def _handle(body: mujoco.MjsBody, name: str, below: float, rgba, mass: float) ->
 LADLE_LEVEL_ELEVATION = math.radians(40.0)  # handle elevation at which the cup is level
 
 
-def tool_rotation(elevation: float, yaw: float = 0.0) -> np.ndarray:
+def tool_rotation(elevation: float, yaw: float = 0.0, roll: float = 0.0) -> np.ndarray:
     """World rotation of a tool whose handle rises back toward the robot at ``elevation``.
 
     Elevation 90 deg would stand the handle upright; the tool frame's z runs along the handle
-    toward its grip end. ``yaw`` turns the whole tool about the vertical.
+    toward its grip end. ``yaw`` turns the whole tool about the vertical; ``roll`` turns it about
+    its own handle (a wrist roll: positive tips a ladle's opening toward the robot's left).
     """
     from .geometry import quat_to_mat
 
     pitch = quat_to_mat(quat_axis_angle((0, 1, 0), -(math.pi / 2 - elevation)))
     turn = quat_to_mat(quat_axis_angle((0, 0, 1), yaw))
-    return turn @ pitch
+    twist = quat_to_mat(quat_axis_angle((0, 0, 1), roll))
+    return turn @ pitch @ twist
 
 
 def ladle_cup_frame() -> tuple[np.ndarray, np.ndarray]:

@@ -28,9 +28,10 @@ class Segment:
     grip: float
 
 
-def grip_pose_for_tool(tool: str, point: np.ndarray, elevation: float, yaw: float = 0.0) -> Pose:
+def grip_pose_for_tool(tool: str, point: np.ndarray, elevation: float, yaw: float = 0.0,
+                       roll: float = 0.0) -> Pose:
     """Grip-point pose that puts the held tool's working point at ``point`` (world)."""
-    tool_rot = tool_rotation(elevation, yaw)
+    tool_rot = tool_rotation(elevation, yaw, roll)
     return Pose(np.asarray(point, float) - tool_rot @ working_point(tool), tool_rot @ GRASP_IN_GRIPPER[tool].T)
 
 
