@@ -180,6 +180,16 @@ class Kitchen:
         """The last action sent (what the actuators are tracking now)."""
         return self._command.copy()
 
+    def restore(self, state: np.ndarray, command: np.ndarray) -> None:
+        """Continue from a recorded full MuJoCo state and the command then in force (replay)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        if state.shape != (mujoco.mj_stateSize(self.model, spec),):
+            raise ValueError(f"state of size {state.shape} does not fit this kitchen's model")
+        mujoco.mj_setState(self.model, self.data, np.asarray(state, dtype=np.float64), spec)
+        self._command = np.asarray(command, dtype=float).copy()
+        self._apply_command(self._command)
+        mujoco.mj_forward(self.model, self.data)
+
     def set_ingredient_positions(self, positions: np.ndarray) -> None:
         """Put ingredient bodies at ``positions`` (N, 3), at rest: for building test situations."""
         positions = np.asarray(positions, dtype=float)

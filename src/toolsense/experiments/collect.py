@@ -1,0 +1,193 @@
+"""Collect the training demonstrations: trained ingredients x amounts x repetitions.
+
+The paper recorded 6 ingredients x 2 amounts x 4 repetitions = 48 teleoperated sequences. Here the
+scripted demonstrator performs them; each trial is judged, only successful ones are kept, and a
+failed trial is retried with the next seed (the count is recorded). Work is spread over worker
+processes, one (ingredient, amount) group per task so each worker compiles its kitchen once.
+Re-running the same command skips episodes whose file already exists and loads cleanly; a
+half-written file never has the final name, so an interrupted run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import tempfile
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ..data.episodes import DatasetError, episode_name, read_episode, write_episode
+from ..data.recording import MotionPlanner, record_episode
+from ..world import Kitchen, default_catalogue, world_preset
+from ..world.kitchen import WorldUnstableError
+
+
+@dataclass(frozen=True)
+class CollectSettings:
+    world_preset: str = "quick"
+    repetitions: int = 4
+    max_attempts: int = 5
+    base_seed: int = 0
+    ingredients: tuple[str, ...] = ()  # empty: the catalogue's trained ingredients
+    amounts: tuple[float, ...] = ()  # empty: each ingredient's own amounts
+
+COLLECT_PRESETS = {
+    "tiny": CollectSettings(world_preset="tiny", repetitions=1, ingredients=("rice", "bread"), amounts=()),
+    "quick": CollectSettings(world_preset="quick"),
+    "paper": CollectSettings(world_preset="paper"),
+}
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    ingredient: str
+    amount: float
+    repetition: int
+    group: int  # index of the (ingredient, amount) pair, for seeding
+
+    @property
+    def name(self) -> str:
+        return episode_name(self.ingredient, self.amount, self.repetition)
+
+
+def trial_seed(base_seed: int, spec: EpisodeSpec, attempt: int) -> int:
+    """A seed per (pair, repetition, attempt), independent of worker order."""
+    sequence = np.random.SeedSequence([base_seed, spec.group, spec.repetition, attempt])
+    return int(sequence.generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def plan_specs(settings: CollectSettings, ingredients_file: str | None = None) -> list[EpisodeSpec]:
+    catalogue = default_catalogue(ingredients_file)
+    names = settings.ingredients or tuple(ing.name for ing in catalogue.trained())
+    specs = []
+    group = 0
+    for name in names:
+        ingredient = catalogue[name]
+        for amount in settings.amounts or ingredient.amounts:
+            for repetition in range(settings.repetitions):
+                specs.append(EpisodeSpec(name, float(amount), repetition, group))
+            group += 1
+    return specs
+
+
+def default_planner_factory(kitchen: Kitchen, rng: np.random.Generator) -> MotionPlanner:
+    from ..control.demonstrator import demonstrator_planner
+
+    return demonstrator_planner(rng)
+
+
+PlannerFactory = Callable[[Kitchen, np.random.Generator], MotionPlanner]
+
+
+def _collect_group(specs: list[EpisodeSpec], settings: CollectSettings, out: str, ingredients_file: str | None,
+                   planner_factory: PlannerFactory) -> list[dict[str, Any]]:
+    """Worker: record the episodes of one (ingredient, amount) pair, retrying failures."""
+    catalogue = default_catalogue(ingredients_file)
+    config = world_preset(settings.world_preset)
+    kitchen = Kitchen(catalogue[specs[0].ingredient], specs[0].amount, config)
+    results = []
+    for spec in specs:
+        failures: list[str] = []
+        for attempt in range(settings.max_attempts):
+            seed = trial_seed(settings.base_seed, spec, attempt)
+            rng = np.random.default_rng(seed)
+            try:
+                episode, record = record_episode(kitchen, seed, planner_factory(kitchen, rng),
+                                                 repetition=spec.repetition, preset=settings.world_preset)
+            except WorldUnstableError as error:
+                failures.append(f"seed {seed}: unstable: {error}")
+                continue
+            if record.success:
+                episode.meta.attempts = attempt + 1
+                episode.meta.demonstrator["failed_attempts"] = failures
+                write_episode(Path(out) / f"{spec.name}.h5", episode)
+                results.append({"name": spec.name, "seed": seed, "attempts": attempt + 1, "kept": True,
+                                "failures": failures, "stages": record.to_dict()})
+                break
+            failures.append(f"seed {seed}: {record.failure}")
+        else:
+            results.append({"name": spec.name, "seed": None, "attempts": settings.max_attempts, "kept": False,
+                            "failures": failures})
+    kitchen.close()
+    return results
+
+
+def _is_complete(path: Path) -> bool:
+    if not path.exists():
+        return False
+    try:
+        read_episode(path, images=False)
+    except DatasetError:
+        return False
+    return True
+
+
+@dataclass
+class CollectReport:
+    kept: int = 0
+    skipped: int = 0
+    failed: list[str] = field(default_factory=list)
+    retries: int = 0
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+
+
+def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ingredients_file: str | None = None,
+            planner_factory: PlannerFactory = default_planner_factory,
+            progress: Callable[[str], None] | None = None) -> CollectReport:
+    """Record every planned episode into ``out`` (resumable); returns what was kept and retried."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    specs = plan_specs(settings, ingredients_file)
+    report = CollectReport()
+    todo: dict[int, list[EpisodeSpec]] = {}
+    for spec in specs:
+        if _is_complete(out / f"{spec.name}.h5"):
+            report.skipped += 1
+        else:
+            todo.setdefault(spec.group, []).append(spec)
+    groups = list(todo.values())
+    if groups:
+        # spawn, not fork: each worker opens its own OpenGL context for the camera
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(groups))), mp_context=context) as pool:
+            futures = [pool.submit(_collect_group, group, settings, str(out), ingredients_file, planner_factory)
+                       for group in groups]
+            for future in as_completed(futures):
+                for result in future.result():
+                    report.episodes.append(result)
+                    report.retries += result["attempts"] - 1 if result["kept"] else result["attempts"]
+                    if result["kept"]:
+                        report.kept += 1
+                    else:
+                        report.failed.append(result["name"])
+                    if progress is not None:
+                        progress(result["name"])
+    _write_manifest(out, settings, specs, report)
+    return report
+
+
+def _write_manifest(out: Path, settings: CollectSettings, specs: list[EpisodeSpec], report: CollectReport) -> None:
+    previous: dict[str, Any] = {}
+    manifest_path = out / "collect.json"
+    if manifest_path.exists():
+        try:
+            previous = {e["name"]: e for e in json.loads(manifest_path.read_text()).get("episodes", [])}
+        except (ValueError, KeyError, TypeError):
+            previous = {}
+    for result in report.episodes:
+        previous[result["name"]] = result
+    manifest = {
+        "settings": asdict(settings),
+        "planned": [spec.name for spec in specs],
+        "complete": sorted(p.stem for p in out.glob("*.h5") if not p.name.startswith(".")),
+        "episodes": [previous[name] for name in sorted(previous)],
+    }
+    fd, tmp = tempfile.mkstemp(prefix=".collect.", suffix=".json", dir=out)
+    with os.fdopen(fd, "w") as handle:
+        json.dump(manifest, handle, indent=2)
+    os.replace(tmp, manifest_path)
