@@ -82,6 +82,101 @@ def stir(
     typer.echo(json.dumps(summary, indent=2))
 
 
+dataset_app = typer.Typer(no_args_is_help=True, help="Inspect a folder of recorded episodes.")
+app.add_typer(dataset_app, name="dataset")
+
+
+@app.command()
+def collect(
+    out: Path = typer.Option(..., help="dataset folder (created; a rerun resumes it)"),
+    preset: str = typer.Option("quick", help="tiny | quick | paper"),
+    workers: int = typer.Option(2, min=1, help="worker processes"),
+    ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
+    seed: int = typer.Option(0, help="base seed of every trial"),
+) -> None:
+    """Record the training demonstrations (paper: 6 ingredients x 2 amounts x 4 repetitions)."""
+    import dataclasses
+    import time
+
+    from rich.progress import Progress
+
+    from .experiments.collect import COLLECT_PRESETS, collect as run_collect, plan_specs
+    from .world import IngredientError
+
+    if preset not in COLLECT_PRESETS:
+        _fail(f"unknown preset {preset!r}; known: {', '.join(COLLECT_PRESETS)}")
+    settings = dataclasses.replace(COLLECT_PRESETS[preset], base_seed=seed)
+    file = str(ingredients_file) if ingredients_file else None
+    try:
+        total = len(plan_specs(settings, file))
+    except IngredientError as error:
+        _fail(str(error))
+    start = time.perf_counter()
+    with Progress() as progress:
+        task = progress.add_task("collecting", total=total)
+        report = run_collect(out, settings, workers=workers, ingredients_file=file,
+                             progress=lambda name: progress.advance(task))
+        progress.update(task, completed=total)
+    typer.echo(f"{report.kept} recorded, {report.skipped} already complete, {report.retries} retried trials, "
+               f"{len(report.failed)} given up, in {time.perf_counter() - start:.0f} s")
+    if report.failed:
+        typer.echo("given up: " + ", ".join(report.failed))
+        raise typer.Exit(code=1)
+
+
+@dataset_app.command("info")
+def dataset_info(folder: Path) -> None:
+    """Summarise a dataset: episodes per ingredient and amount, steps, image size, attempts."""
+    from .data.episodes import DatasetError, list_episodes, read_episode
+
+    try:
+        paths = list_episodes(folder)
+    except DatasetError as error:
+        _fail(str(error))
+    if not paths:
+        _fail(f"{folder}: no episodes")
+    rows: dict[tuple[str, float], list] = {}
+    bad = []
+    size = 0
+    for path in paths:
+        size += path.stat().st_size
+        try:
+            episode = read_episode(path, images=False)
+        except DatasetError as error:
+            bad.append(str(error))
+            continue
+        rows.setdefault((episode.meta.ingredient, episode.meta.amount), []).append(episode.meta)
+    typer.echo(f"{folder}: {len(paths)} episode files, {size / 1e6:.1f} MB")
+    for (ingredient, amount), metas in sorted(rows.items()):
+        attempts = sum(m.attempts for m in metas)
+        typer.echo(f"  {ingredient:14s} {amount:6g} {metas[0].unit:6s} x{len(metas)}  steps {metas[0].steps} "
+                   f"({metas[0].stir_steps}+{metas[0].motion_steps})  trials {attempts}  "
+                   f"success {sum(m.success for m in metas)}/{len(metas)}")
+    for message in bad:
+        typer.secho(f"  invalid: {message}", fg=typer.colors.RED)
+    if bad:
+        raise typer.Exit(code=1)
+
+
+@dataset_app.command("video")
+def dataset_video(folder: Path, episode: str, out: Optional[Path] = typer.Option(None, help="mp4 or gif path")) -> None:
+    """Write one episode's camera view beside its sensor traces as a video."""
+    from .data.episodes import DatasetError, read_episode
+    from .data.media import write_episode_video
+
+    path = folder / (episode if episode.endswith(".h5") else f"{episode}.h5")
+    try:
+        recorded = read_episode(path)
+    except DatasetError as error:
+        _fail(str(error))
+    target = out or path.with_suffix(".mp4")
+    traces = {key: recorded.obs[key] for key in ("joints", "force", "tactile", "grip")}
+    meta = recorded.meta
+    write_episode_video(recorded.obs["image"], traces, target, phase_boundary=meta.stir_steps,
+                        title=f"{meta.ingredient} {meta.amount:g} {meta.unit}, seed {meta.seed}")
+    typer.echo(str(target))
+
+
 def main() -> None:
     app()
 

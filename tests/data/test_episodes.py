@@ -105,3 +105,22 @@ def test_invalid_episode_is_never_written(recorded, tmp_path):
         write_episode(tmp_path / "x.h5", broken)
     assert list(tmp_path.iterdir()) == []
 
+
+
+def test_dataset_cli_info_and_video(recorded, tmp_path):
+    from typer.testing import CliRunner
+
+    from toolsense.cli import app
+
+    _, episode, _ = recorded
+    write_episode(tmp_path / "rice_300_rep1.h5", episode)
+    (tmp_path / "broken.h5").write_bytes(b"not hdf5")
+    runner = CliRunner()
+    info = runner.invoke(app, ["dataset", "info", str(tmp_path)])
+    assert info.exit_code == 1  # one invalid file is reported, not hidden
+    assert "rice" in info.output and "x1" in info.output and "invalid:" in info.output and "broken.h5" in info.output
+    video = runner.invoke(app, ["dataset", "video", str(tmp_path), "rice_300_rep1", "--out", str(tmp_path / "v.gif")])
+    assert video.exit_code == 0, video.output
+    assert (tmp_path / "v.gif").stat().st_size > 1000
+    missing = runner.invoke(app, ["dataset", "video", str(tmp_path), "nope"])
+    assert missing.exit_code == 2 and "nope.h5" in missing.output

@@ -69,3 +69,61 @@ def write_video(frames: np.ndarray, path: str | Path, fps: float = 10.0, scale: 
                 writer.append_data(frame)
     os.replace(tmp, final)
     return final
+
+
+def _traces_canvas(traces: dict[str, np.ndarray], height: int, width: int, control_hz: float,
+                   phase_boundary: int | None, title: str) -> tuple[np.ndarray, tuple[float, float]]:
+    """The sensor panels rendered once as an RGB array, and the pixel columns of t=0 and t=end."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [(key, label) for key, label in SENSOR_PANELS if key in traces]
+    dpi = 100
+    fig, axes = plt.subplots(len(panels), 1, figsize=(width / dpi, height / dpi), dpi=dpi, sharex=True)
+    axes = np.atleast_1d(axes)
+    steps = len(next(iter(traces.values())))
+    duration = (steps - 1) / control_hz
+    for axis, (key, label) in zip(axes, panels):
+        values = np.asarray(traces[key])
+        axis.plot(np.arange(len(values)) / control_hz, values, linewidth=0.7)
+        axis.set_ylabel(label.split(" (")[0], fontsize=7)
+        axis.tick_params(labelsize=6)
+        axis.set_xlim(0, duration)
+        if phase_boundary is not None:
+            axis.axvline(phase_boundary / control_hz, color="k", linestyle="--", linewidth=0.6)
+    axes[-1].set_xlabel("time (s)", fontsize=7)
+    if title:
+        axes[0].set_title(title, fontsize=8)
+    fig.tight_layout(pad=0.4)
+    fig.canvas.draw()
+    canvas = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    left = axes[0].transData.transform((0, 0))[0]
+    right = axes[0].transData.transform((duration, 0))[0]
+    plt.close(fig)
+    return canvas, (left, right)
+
+
+def write_episode_video(images: np.ndarray, traces: dict[str, np.ndarray], path: str | Path, *,
+                        control_hz: float = 10.0, phase_boundary: int | None = None, title: str = "",
+                        scale: int = 3) -> Path:
+    """Camera view beside the sensor traces, with a cursor marking the current step."""
+    images = np.asarray(images, dtype=np.uint8)
+    steps, h, w, _ = images.shape
+    height = h * scale
+    canvas, (left, right) = _traces_canvas(traces, height, int(height * 1.6), control_hz, phase_boundary, title)
+    canvas = canvas[:height]
+    if canvas.shape[0] < height:
+        canvas = np.pad(canvas, ((0, height - canvas.shape[0]), (0, 0), (0, 0)), constant_values=255)
+    frames = []
+    for t in range(steps):
+        camera = images[t].repeat(scale, axis=0).repeat(scale, axis=1)
+        panel = canvas.copy()
+        column = int(round(left + (right - left) * t / max(steps - 1, 1)))
+        panel[:, max(column - 1, 0):column + 1] = (220, 30, 30)
+        frames.append(np.concatenate([camera, panel], axis=1))
+    frame_array = np.stack(frames)
+    if frame_array.shape[2] % 2:
+        frame_array = frame_array[:, :, :-1]
+    return write_video(frame_array, path, fps=control_hz, scale=1)
