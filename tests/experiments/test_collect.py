@@ -1,0 +1,56 @@
+"""Collection bookkeeping: seeds, retries, giving up, skipping what is complete, the manifest.
+
+The demonstrator's own success is tested with the demonstrator; here the motion part is a policy
+that never moves, so every trial fails at tool selection and is retried.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+import toolsense  # noqa: F401
+from toolsense.data.episodes import write_episode
+from toolsense.data.recording import record_episode
+from toolsense.experiments.collect import CollectSettings, EpisodeSpec, collect, plan_specs, trial_seed
+from toolsense.world import Kitchen, default_catalogue, world_preset
+
+
+def still_planner_factory(kitchen: Kitchen, rng: np.random.Generator):
+    def plan(k: Kitchen):
+        return np.repeat(k.command[None], k.config.motion_steps, axis=0), {"policy": "still"}
+
+    return plan
+
+
+SETTINGS = CollectSettings(world_preset="tiny", repetitions=2, max_attempts=2, ingredients=("bread",), amounts=(1.0,))
+
+
+def test_paper_plan_is_48_episodes_with_distinct_seeds():
+    specs = plan_specs(CollectSettings())
+    assert len(specs) == 48
+    assert len({(s.ingredient, s.amount) for s in specs}) == 12
+    seeds = {trial_seed(0, s, a) for s in specs for a in range(3)}
+    assert len(seeds) == 48 * 3
+    assert trial_seed(0, specs[5], 1) == trial_seed(0, specs[5], 1)
+
+
+def test_failed_trials_are_retried_then_given_up_and_recorded(tmp_path):
+    report = collect(tmp_path, SETTINGS, workers=1, planner_factory=still_planner_factory)
+    assert report.kept == 0 and report.retries == 4 and sorted(report.failed) == ["bread_1_rep0", "bread_1_rep1"]
+    manifest = json.loads((tmp_path / "collect.json").read_text())
+    assert manifest["planned"] == ["bread_1_rep0", "bread_1_rep1"] and manifest["complete"] == []
+    assert all("tool_selection" in failure for e in manifest["episodes"] for failure in e["failures"])
+    assert not list(tmp_path.glob("*.h5")) and not list(tmp_path.glob(".*part"))
+
+
+def test_complete_episodes_are_skipped_on_rerun(tmp_path):
+    config = world_preset("tiny")
+    kitchen = Kitchen(default_catalogue()["bread"], 1, config)
+    episode, _ = record_episode(kitchen, seed=1, planner=still_planner_factory(kitchen, np.random.default_rng(0)))
+    write_episode(tmp_path / f"{EpisodeSpec('bread', 1.0, 0, 0).name}.h5", episode)
+    report = collect(tmp_path, SETTINGS, workers=1, planner_factory=still_planner_factory)
+    assert report.skipped == 1 and report.failed == ["bread_1_rep1"]
+    manifest = json.loads((tmp_path / "collect.json").read_text())
+    assert manifest["complete"] == ["bread_1_rep0"]
