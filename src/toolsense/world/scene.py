@@ -114,11 +114,13 @@ def _geom(body: mujoco.MjsBody, kind: mujoco.mjtGeom, size, pos=(0, 0, 0), quat=
 def _round_container(body: mujoco.MjsBody, prefix: str, radius: float, height: float, *,
                      thickness: float, segments: int, flare: float, rgba, group, mass_total: float | None,
                      friction=(0.6, 0.005, 0.0001), bottom_thickness: float | None = None,
-                     frame_quat: np.ndarray | None = None, frame_pos=(0.0, 0.0, 0.0)) -> None:
+                     frame_quat: np.ndarray | None = None, frame_pos=(0.0, 0.0, 0.0),
+                     low_walls: dict[int, float] | None = None) -> None:
     """A round open container made of convex pieces: a disc bottom and a ring of wall boxes.
 
     Convex pieces because MuJoCo collides convex hulls: a single mesh pot would be a solid lump.
-    ``flare`` tilts the walls outward (rad). The container's own frame has its opening along +z
+    ``flare`` tilts the walls outward (rad); ``low_walls`` maps wall indices (0 is the piece on
+    the container's +x side) to a lower height, for a lip. The container's own frame has its opening along +z
     with the bottom's top face at z = 0; ``frame_quat``/``frame_pos`` place that frame in ``body``.
     """
     frame_quat = np.array([1.0, 0, 0, 0]) if frame_quat is None else np.asarray(frame_quat, float)
@@ -136,12 +138,14 @@ def _round_container(body: mujoco.MjsBody, prefix: str, radius: float, height: f
     for k in range(segments):
         angle = 2 * math.pi * k / segments
         radial = np.array([math.cos(angle), math.sin(angle), 0.0])
+        wall_height = (low_walls or {}).get(k, height)
+        slant_height = wall_height / math.cos(flare)
         # wall centre: pushed out by half the thickness plus the flare's offset at mid-height
-        centre = radial * (radius + thickness / 2 + 0.5 * height * math.tan(flare)) + np.array([0, 0, height / 2])
+        centre = radial * (radius + thickness / 2 + 0.5 * wall_height * math.tan(flare)) + np.array([0, 0, wall_height / 2])
         q_yaw = quat_axis_angle((0, 0, 1), angle)
         q_flare = quat_axis_angle((0, 1, 0), flare)  # tilt outward about the tangential axis
         q_local = quat_mul(q_yaw, q_flare)
-        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (thickness / 2, half_width + 0.5 * height * math.tan(flare) * math.tan(math.pi / segments), slant_height / 2),
+        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (thickness / 2, half_width + 0.5 * wall_height * math.tan(flare) * math.tan(math.pi / segments), slant_height / 2),
               pos=frame_pos + rot @ centre, quat=quat_mul(frame_quat, q_local), rgba=rgba, group=group,
               name=f"{prefix}_wall{k}", friction=friction, mass=piece_mass)
 
@@ -185,6 +189,9 @@ TOOL_GRIP_FRICTION = (1.0, 0.01, 0.0001)
 LADLE_CUP_RADIUS = 0.035
 LADLE_CUP_DEPTH = 0.032
 LADLE_HANDLE_BELOW_GRIP = 0.17
+LADLE_CUP_SEGMENTS = 12
+LADLE_LIP_HEIGHT = 0.010
+LADLE_LIP_WALLS: tuple[int, ...] = ()
 TURNER_ELEVATION = math.radians(35.0)  # handle elevation at which the blade lies flat
 TURNER_BLADE = (0.08, 0.085)  # length along the blade, width across (m)
 TURNER_SLATS = 3
@@ -246,9 +253,10 @@ def _add_ladle(spec: mujoco.MjSpec, pos, quat) -> None:
     _handle(body, "ladle", LADLE_HANDLE_BELOW_GRIP, rgba, mass=0.03)
     bottom, opening = ladle_cup_frame()
     cup_quat = quat_axis_angle((0, 1, 0), math.pi / 2 - LADLE_LEVEL_ELEVATION)  # z onto the opening axis
-    _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=0.003, segments=12,
+    _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=0.003, segments=LADLE_CUP_SEGMENTS,
                      flare=0.2, rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), mass_total=0.045,
-                     frame_quat=cup_quat, frame_pos=bottom, friction=(0.5, 0.005, 0.0001))
+                     frame_quat=cup_quat, frame_pos=bottom, friction=(0.5, 0.005, 0.0001),
+                     low_walls={k % LADLE_CUP_SEGMENTS: LADLE_LIP_HEIGHT for k in LADLE_LIP_WALLS})
 
 
 def turner_blade_axes() -> tuple[np.ndarray, np.ndarray]:
