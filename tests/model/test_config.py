@@ -32,6 +32,7 @@ def test_paper_preset_has_table_i_and_ii_and_the_papers_training() -> None:
     assert (mtrnn.feedback_rate_train, mtrnn.feedback_rate_perception,
             mtrnn.feedback_rate_generation) == (0.9, 1.0, 0.8)
     assert (train.mtrnn_optimizer, train.mtrnn_learning_rate) == ("sgd", 1e-4)
+    assert train.mtrnn_gradient_clip == 0.0
     assert (train.cae_optimizer, train.cae_epochs, train.cae_momentum) == ("sgd", 1000, 0.0)
     assert train.device == "auto"
 
@@ -42,6 +43,7 @@ def test_quick_preset_narrows_the_cae_and_subsamples_frames_but_keeps_the_mtrnn(
     assert max(quick.model.cae.channels) < max(paper.model.cae.channels)
     assert quick.train.cae_frame_stride > 1
     assert quick.train.mtrnn_optimizer == quick.train.cae_optimizer == "adam"
+    assert quick.train.mtrnn_gradient_clip > 0
 
 
 def test_io_layout_follows_table_ii_and_drops_disabled_modalities() -> None:

@@ -242,6 +242,10 @@ class TrainConfig:
     The MTRNN is trained full-batch (all sequences, whole length, one update per epoch, as in
     Eq. 6 where n counts epochs) on the summed loss of Eq. 5. The CAE is trained on every
     ``cae_frame_stride``-th frame of each sequence in mini-batches, on the summed loss of Eq. 1.
+    ``mtrnn_gradient_clip`` caps the global norm of the MTRNN gradient (weights, biases, Cs(0))
+    at that many times the number of data values B (L-1) io, so the cap does not depend on the
+    data's size; 0 turns it off. Clipping stops the loss spikes that Adam otherwise produces on
+    433-step BPTT; the paper's plain gradient descent has none.
     ``device`` "auto" picks CUDA when present. ``checkpoint_every_s`` is the wall time between
     resumable checkpoints (0: after every epoch); resuming reproduces an uninterrupted run exactly.
     """
@@ -256,6 +260,7 @@ class TrainConfig:
     cae_frame_stride: int = 1
     mtrnn_optimizer: OptimizerName = "adam"
     mtrnn_learning_rate: float = 1e-3
+    mtrnn_gradient_clip: float = 0.0
     mtrnn_epochs: int = 1000
     checkpoint_every_s: float = 30.0
 
@@ -271,6 +276,7 @@ class TrainConfig:
         for name in ("cae_learning_rate", "mtrnn_learning_rate"):
             _number(f"train.{name}", getattr(self, name), 0.0, low_open=True)
         _number("train.cae_momentum", self.cae_momentum, 0.0, 1.0)
+        _number("train.mtrnn_gradient_clip", self.mtrnn_gradient_clip, 0.0)
         for name in ("cae_epochs", "cae_batch_size", "cae_frame_stride", "mtrnn_epochs"):
             _positive_int(f"train.{name}", getattr(self, name))
         _number("train.checkpoint_every_s", self.checkpoint_every_s, 0.0)
@@ -352,8 +358,9 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
     - ``paper``: Table I and II sizes; plain gradient descent, lr 1e-4, on the MTRNN (Eqs. 6-7);
       SGD on the CAE for 1000 epochs (Sec. IV-A; the CAE's learning rate and batch size and the
       MTRNN's epoch count are not given in the paper and are our choices). Uses CUDA when present.
-    - ``quick``: same MTRNN, a CAE with an eighth of the channels trained on every 10th frame;
-      Adam for both, which converges far faster than plain gradient descent on this loss.
+    - ``quick``: same MTRNN, a CAE with a quarter of the channels trained on every 10th frame;
+      Adam for both, which converges far faster than plain gradient descent on this loss, with
+      the MTRNN's gradient norm clipped (measured: without it Adam's loss spikes by 10-100x).
     - ``tiny``: tiny images and networks so that the tests train a model in seconds.
     """
     chosen = modalities or Modalities()
@@ -370,7 +377,8 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
                               modalities=chosen),
             train=TrainConfig(cae_optimizer="adam", cae_learning_rate=1e-3, cae_epochs=40,
                               cae_batch_size=32, cae_frame_stride=10, mtrnn_optimizer="adam",
-                              mtrnn_learning_rate=2e-3, mtrnn_epochs=5000,
+                              mtrnn_learning_rate=1e-3, mtrnn_gradient_clip=0.01,
+                              mtrnn_epochs=5000,
                               checkpoint_every_s=30.0))
     elif name == "tiny":
         run = RunConfig(
@@ -380,7 +388,8 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
                               modalities=chosen),
             train=TrainConfig(device="cpu", cae_optimizer="adam", cae_learning_rate=3e-3,
                               cae_epochs=3, cae_batch_size=16, cae_frame_stride=2,
-                              mtrnn_optimizer="adam", mtrnn_learning_rate=1e-2, mtrnn_epochs=300,
+                              mtrnn_optimizer="adam", mtrnn_learning_rate=1e-2,
+                              mtrnn_gradient_clip=0.01, mtrnn_epochs=300,
                               checkpoint_every_s=1.0))
     else:
         raise ConfigError(f"config field 'preset': must be one of {', '.join(PRESET_NAMES)}, "

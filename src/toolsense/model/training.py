@@ -297,6 +297,9 @@ def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state
         optimizer.zero_grad(set_to_none=True)
         loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train).sum()
         loss.backward()
+        if train.mtrnn_gradient_clip > 0:
+            torch.nn.utils.clip_grad_norm_([mtrnn.weight, mtrnn.bias, slow_table],
+                                           train.mtrnn_gradient_clip * values_per_epoch)
         optimizer.step()
         curve.append(float(loss.detach()), values_per_epoch)
         modules = {"mtrnn.weight": mtrnn.weight, "mtrnn.bias": mtrnn.bias,
