@@ -1,0 +1,120 @@
+"""Success of the scripted demonstrator and its wrong variants over the ingredient catalogue.
+
+Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
+              [--ingredients rice,milk] [--preset quick] [--workers 2]
+
+Every trial: reset with the seed, the fixed stirring, the gap, then the demonstrator's motion
+part. Judged from ground truth at the end (success: more than 50 ml or at least 1 block in the
+bowl, the chosen tool still held, at most 30 ml / 0 blocks spilled) with simple stage info: tool
+held at the end, amount on the tool when it rose out of the pot, amount in the bowl, spilled.
+Trials run in at most 2 processes (the machine is shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+os.environ.setdefault("LP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import toolsense  # noqa: E402,F401
+from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
+from toolsense.world.ingredients import Kind  # noqa: E402
+
+
+def run_trial(kitchen: Kitchen, seed: int, variant: str) -> dict:
+    """One trial; returns the stage info and the verdict."""
+    from toolsense.control.demonstrator import Demonstrator
+
+    lay = kitchen.layout
+    kitchen.reset(seed)
+    for t in range(kitchen.config.stir_steps):
+        kitchen.step(kitchen.stir_action(t))
+    kitchen.remove_spatula()
+    actions, choices = Demonstrator(np.random.default_rng(seed + 1000), variant).plan(kitchen)
+    rim = lay.pot_bottom_z + lay.pot_height + 0.02
+    picked = None
+    for action in actions:
+        kitchen.step(action)
+        if picked is None:
+            pos, rot = kitchen.tool_pose(choices.tool)
+            from toolsense.world.scene import working_point
+            if (pos + rot @ working_point(choices.tool))[2] > rim and kitchen.held_tool() == choices.tool \
+                    and kitchen.steps > 60:
+                picked = kitchen.ground_truth().amount(choices.tool)
+    truth = kitchen.ground_truth()
+    blocks = kitchen.ingredient.kind is Kind.BLOCK
+    need = 1.0 if blocks else 50.0 + 1e-9
+    spill_ok = truth.amount("spilled") <= (0.0 if blocks else 30.0)
+    bowl = truth.amount("bowl")
+    success = truth.held_tool == kitchen.ingredient.best_tool == choices.tool and bowl >= need and spill_ok
+    if not blocks:
+        success = success and bowl > 50.0
+    return {"held": truth.held_tool, "picked": picked or 0.0, "bowl": bowl, "spilled": truth.amount("spilled"),
+            "success": bool(success), "grip": choices.grip}
+
+
+def _job(args: tuple) -> list[dict]:
+    name, amount, seeds, variants, preset = args
+    kitchen = Kitchen(default_catalogue()[name], amount, world_preset(preset).replace(render=False))
+    out = []
+    for variant in variants:
+        for seed in seeds:
+            try:
+                row = run_trial(kitchen, seed, variant)
+            except Exception as error:  # an unreachable plan or an unstable world counts as a failure
+                row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
+                       "error": f"{type(error).__name__}: {error}"[:120]}
+            out.append({"ingredient": name, "amount": amount, "variant": variant, "seed": seed, **row})
+    kitchen.close()
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--variants", default="correct,wrong_tool,weak_grip,wrong_tilt")
+    parser.add_argument("--ingredients", default="", help="comma-separated names (default: the whole catalogue)")
+    parser.add_argument("--amounts", default="", help="comma-separated amounts (default: 300,600 ml and 1,2 blocks)")
+    parser.add_argument("--preset", default="quick")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    catalogue = default_catalogue()
+    names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
+    variants = [v for v in args.variants.split(",") if v]
+    jobs = []
+    for name in names:
+        ingredient = catalogue[name]
+        default = (1.0, 2.0) if ingredient.kind is Kind.BLOCK else (300.0, 600.0)
+        amounts = [float(a) for a in args.amounts.split(",") if a] or default
+        for amount in amounts:
+            jobs.append((name, amount, list(range(args.seeds)), variants, args.preset))
+    start = time.perf_counter()
+    rows: list[dict] = []
+    with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
+        for result in pool.map(_job, jobs):
+            rows.extend(result)
+            for r in result:
+                extra = f"  {r['error']}" if "error" in r else ""
+                print(f"{r['ingredient']:>13} {r['amount']:>5g} {r['variant']:>10} seed {r['seed']}: "
+                      f"{'OK  ' if r['success'] else 'fail'} held {str(r['held']):>7} grip {r['grip']:5.1f} "
+                      f"picked {r['picked']:6.1f} bowl {r['bowl']:6.1f} spilled {r['spilled']:5.1f}{extra}", flush=True)
+    print(f"\nsuccess per ingredient and variant ({time.perf_counter() - start:.0f} s):")
+    print(f"{'ingredient':>13} " + " ".join(f"{v:>11}" for v in variants))
+    for name in names:
+        cells = []
+        for v in variants:
+            sel = [r for r in rows if r["ingredient"] == name and r["variant"] == v]
+            cells.append(f"{sum(r['success'] for r in sel):>4}/{len(sel):<2} {100 * np.mean([r['success'] for r in sel]):3.0f}%")
+        print(f"{name:>13} " + " ".join(f"{c:>11}" for c in cells))
+    for v in variants:
+        sel = [r for r in rows if r["variant"] == v]
+        print(f"{v}: {sum(r['success'] for r in sel)}/{len(sel)} succeed")
+
+
+if __name__ == "__main__":
+    main()

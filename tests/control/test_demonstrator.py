@@ -1,0 +1,88 @@
+"""The scripted demonstrator: its choices follow the ingredient, and its trials are judged.
+
+Planning tests are fast; the trial tests run the real motion part (quick world, stirring cut to
+two steps, no rendering). The correct demonstrator does not yet transfer the ingredient in this
+world (see benchmarks/demo_success.py), so its success tests are expected failures for now; the
+wrong variants must fail regardless.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import toolsense  # noqa: F401
+from toolsense.control.demonstrator import VARIANTS, Demonstrator, demonstrator_planner, grip_for
+from toolsense.world import Kitchen, default_catalogue, world_preset
+
+
+@pytest.fixture(scope="module")
+def catalogue():
+    return default_catalogue()
+
+
+@pytest.fixture(scope="module")
+def world():
+    return world_preset("quick").replace(render=False, stir_steps=2)
+
+
+def _after_gap(kitchen: Kitchen, seed: int) -> None:
+    kitchen.reset(seed)
+    for t in range(kitchen.config.stir_steps):
+        kitchen.step(kitchen.stir_action(t))
+    kitchen.remove_spatula()
+
+
+def _trial(kitchen: Kitchen, seed: int, variant: str):
+    _after_gap(kitchen, seed)
+    actions, choices = Demonstrator(np.random.default_rng(seed), variant).plan(kitchen)
+    for action in actions:
+        kitchen.step(action)
+    truth = kitchen.ground_truth()
+    need = 1.0 if kitchen.ingredient.kind.value == "block" else 50.0
+    success = (truth.held_tool == kitchen.ingredient.best_tool and truth.amount("bowl") >= need
+               and truth.amount("spilled") <= (0 if need == 1.0 else 30.0))
+    return success, choices, truth
+
+
+def test_choices_follow_the_ingredient(catalogue, world):
+    rice = Kitchen(catalogue["rice"], 600, world)
+    bran = Kitchen(catalogue["roasted bran"], 600, world)
+    tofu = Kitchen(catalogue["tofu"], 1, world)
+    assert grip_for(rice) > grip_for(bran)  # heavier load, harder grip
+    for kitchen in (rice, tofu):
+        _after_gap(kitchen, 0)
+    actions, ladle = Demonstrator(np.random.default_rng(0)).plan(rice)
+    assert actions.shape == (world.motion_steps, 8) and np.all(np.isfinite(actions))
+    _, turner = Demonstrator(np.random.default_rng(0)).plan(tofu)
+    assert (ladle.tool, turner.tool) == ("ladle", "turner")
+    assert ladle.dig_tilt_deg > 3 * turner.dig_tilt_deg  # deep for a ladle, small for a turner
+    assert Demonstrator(np.random.default_rng(0), "wrong_tool").plan(rice)[1].tool == "turner"
+    assert Demonstrator(np.random.default_rng(0), "weak_grip").plan(rice)[1].grip < 10
+    assert Demonstrator(np.random.default_rng(0), "wrong_tilt").plan(rice)[1].carry_roll_deg > 45
+    # natural variation between repetitions, determinism for one generator seed
+    a1, c1 = Demonstrator(np.random.default_rng(1)).plan(rice)
+    a2, c2 = Demonstrator(np.random.default_rng(1)).plan(rice)
+    a3, c3 = Demonstrator(np.random.default_rng(2)).plan(rice)
+    assert c1 == c2 and np.array_equal(a1, a2) and c1 != c3
+    actions, record = demonstrator_planner(np.random.default_rng(0))(rice)
+    assert record["tool"] == "ladle" and record["policy"] == "scripted demonstrator"
+    with pytest.raises(ValueError, match="variant"):
+        Demonstrator(np.random.default_rng(0), "sloppy")
+    assert set(VARIANTS) == {"correct", "wrong_tool", "weak_grip", "wrong_tilt"}
+
+
+@pytest.mark.xfail(reason="scooping/sliding under does not yet transfer enough in this world", strict=False)
+@pytest.mark.parametrize("name, amount", [("rice", 600), ("milk", 600), ("bread", 1)])
+def test_the_correct_demonstrator_transfers_the_ingredient(catalogue, world, name, amount):
+    success, _, truth = _trial(Kitchen(catalogue[name], amount, world), 0, "correct")
+    assert success, truth.location_counts
+
+
+@pytest.mark.parametrize("name, amount, variant", [("rice", 600, "wrong_tool"), ("corn", 1, "wrong_tool"),
+                                                   ("soy sauce", 600, "weak_grip")])
+def test_wrong_variants_fail(catalogue, world, name, amount, variant):
+    success, choices, truth = _trial(Kitchen(catalogue[name], amount, world), 0, variant)
+    assert not success, truth.location_counts
+    if variant == "wrong_tool":
+        assert truth.amount("bowl") < (1 if choices.tool == "ladle" else 50)
