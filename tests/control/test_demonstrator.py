@@ -1,9 +1,8 @@
 """The scripted demonstrator: its choices follow the ingredient, and its trials are judged.
 
-Planning tests are fast; the trial tests run the real motion part (quick world, stirring cut to
-two steps, no rendering). The correct demonstrator does not yet transfer the ingredient in this
-world (see benchmarks/demo_success.py), so its success tests are expected failures for now; the
-wrong variants must fail regardless.
+These are planning tests. The demonstrator does not yet transfer the ingredient in this world
+(benchmarks/demo_success.py measures it), so trial tests, which would pass for wrong variants
+only because nothing succeeds, wait until the correct variant works.
 """
 
 from __future__ import annotations
@@ -33,18 +32,6 @@ def _after_gap(kitchen: Kitchen, seed: int) -> None:
     kitchen.remove_spatula()
 
 
-def _trial(kitchen: Kitchen, seed: int, variant: str):
-    _after_gap(kitchen, seed)
-    actions, choices = Demonstrator(np.random.default_rng(seed), variant).plan(kitchen)
-    for action in actions:
-        kitchen.step(action)
-    truth = kitchen.ground_truth()
-    need = 1.0 if kitchen.ingredient.kind.value == "block" else 50.0
-    success = (truth.held_tool == kitchen.ingredient.best_tool and truth.amount("bowl") >= need
-               and truth.amount("spilled") <= (0 if need == 1.0 else 30.0))
-    return success, choices, truth
-
-
 def test_choices_follow_the_ingredient(catalogue, world):
     rice = Kitchen(catalogue["rice"], 600, world)
     bran = Kitchen(catalogue["roasted bran"], 600, world)
@@ -70,19 +57,3 @@ def test_choices_follow_the_ingredient(catalogue, world):
     with pytest.raises(ValueError, match="variant"):
         Demonstrator(np.random.default_rng(0), "sloppy")
     assert set(VARIANTS) == {"correct", "wrong_tool", "weak_grip", "wrong_tilt"}
-
-
-@pytest.mark.xfail(reason="scooping/sliding under does not yet transfer enough in this world", strict=False)
-@pytest.mark.parametrize("name, amount", [("rice", 600), ("milk", 600), ("bread", 1)])
-def test_the_correct_demonstrator_transfers_the_ingredient(catalogue, world, name, amount):
-    success, _, truth = _trial(Kitchen(catalogue[name], amount, world), 0, "correct")
-    assert success, truth.location_counts
-
-
-@pytest.mark.parametrize("name, amount, variant", [("rice", 600, "wrong_tool"), ("corn", 1, "wrong_tool"),
-                                                   ("soy sauce", 600, "weak_grip")])
-def test_wrong_variants_fail(catalogue, world, name, amount, variant):
-    success, choices, truth = _trial(Kitchen(catalogue[name], amount, world), 0, variant)
-    assert not success, truth.location_counts
-    if variant == "wrong_tool":
-        assert truth.amount("bowl") < (1 if choices.tool == "ladle" else 50)
