@@ -1,0 +1,141 @@
+"""Training speed of the model on this machine (run by hand: python benchmarks/train_speed.py).
+
+1. One MTRNN training epoch at the paper's sizes (48 sequences x 434 steps, 33 IO + 100 fast +
+   10 slow units; forward, BPTT, Adam update of weights, biases and Cs(0)): the hand-written
+   BPTT against a plain eager-autograd Python loop, timed in alternating rounds so that drifts
+   in machine speed hit both alike. Prints min and median ms/epoch and their ratio.
+2. CAE training throughput (images/s, batch 32) at the quick and paper widths.
+3. CAE encoder latency at batch 1.
+
+Thread counts: 2 (this machine's cores) for the batched MTRNN epoch and the CAE training, the
+regime in which they run; the batch-1 encoder is timed with 1 and with 2 threads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import torch
+
+from toolsense.model.cae import CAE, reconstruction_loss
+from toolsense.model.config import preset
+from toolsense.model.mtrnn import MTRNN, sequence_losses_eager
+
+SEQUENCES, STEPS = 48, 434
+
+
+def mtrnn_epoch_timer(implementation: str, seed: int) -> Callable[[], float]:
+    """A function that runs one training epoch and returns its wall time in seconds."""
+    config = preset("paper").model
+    generator = torch.Generator().manual_seed(seed)
+    model = MTRNN(config.io_size, config.mtrnn, generator=generator)
+    targets = torch.rand(SEQUENCES, STEPS, config.io_size, generator=generator) * 1.8 - 0.9
+    slow_table = torch.zeros(SEQUENCES, config.mtrnn.slow_size, requires_grad=True)
+    optimizer = torch.optim.Adam([model.weight, model.bias, slow_table], lr=1e-3)
+    rate = config.mtrnn.feedback_rate_train
+
+    def losses() -> torch.Tensor:
+        if implementation == "hand-written":
+            return model.sequence_losses(slow_table, targets, rate)
+        return sequence_losses_eager(model, slow_table, targets, rate)
+
+    def epoch() -> float:
+        start = time.perf_counter()
+        optimizer.zero_grad(set_to_none=True)
+        losses().sum().backward()
+        optimizer.step()
+        return time.perf_counter() - start
+
+    return epoch
+
+
+def check_gradients_agree() -> float:
+    """Largest relative difference between the two implementations' weight gradients."""
+    config = preset("paper").model
+    generator = torch.Generator().manual_seed(7)
+    model = MTRNN(config.io_size, config.mtrnn, generator=generator)
+    targets = torch.rand(SEQUENCES, STEPS, config.io_size, generator=generator) * 1.8 - 0.9
+    slow = torch.zeros(SEQUENCES, config.mtrnn.slow_size, requires_grad=True)
+    grads = []
+    for compute in (lambda: model.sequence_losses(slow, targets, 0.9),
+                    lambda: sequence_losses_eager(model, slow, targets, 0.9)):
+        grads.append(torch.autograd.grad(compute().sum(), [model.weight, slow]))
+    return max(float((a - b).abs().max() / b.abs().max()) for a, b in zip(*grads))
+
+
+def benchmark_mtrnn(rounds: int, epochs_per_round: int) -> None:
+    torch.set_num_threads(2)
+    timers = {name: mtrnn_epoch_timer(name, seed=0) for name in ("hand-written", "eager")}
+    for timer in timers.values():  # warm-up: allocator, thread pool
+        timer(), timer()
+    times: dict[str, list[float]] = {name: [] for name in timers}
+    for _ in range(rounds):
+        for name, timer in timers.items():
+            times[name] += [timer() for _ in range(epochs_per_round)]
+    print(f"MTRNN epoch, {SEQUENCES} x {STEPS} steps, forward + BPTT + Adam, 2 threads, "
+          f"{rounds} alternating rounds x {epochs_per_round} epochs:")
+    for name, values in times.items():
+        print(f"  {name:<13} min {1e3 * min(values):7.1f} ms   median "
+              f"{1e3 * statistics.median(values):7.1f} ms")
+    fast, eager = times["hand-written"], times["eager"]
+    print(f"  speed-up      min {min(eager) / min(fast):5.2f} x   median "
+          f"{statistics.median(eager) / statistics.median(fast):5.2f} x")
+    print(f"  gradients: largest relative difference {check_gradients_agree():.2e}")
+
+
+def benchmark_cae(steps: int) -> None:
+    torch.set_num_threads(2)
+    print("CAE training, batch 32, 2 threads (images/s); encoder latency at batch 1:")
+    for name in ("quick", "paper"):
+        run = preset(name)
+        cae = CAE(run.model.cae, generator=torch.Generator().manual_seed(0))
+        optimizer = torch.optim.Adam(cae.parameters(), lr=1e-4)
+        shape = (32, run.model.cae.image_height, run.model.cae.image_width, 3)
+        images = torch.randint(0, 256, shape, dtype=torch.uint8,
+                               generator=torch.Generator().manual_seed(1))
+        batch = images.permute(0, 3, 1, 2).float().mul_(run.model.cae.pixel_scale)
+        durations = []
+        for step in range(steps + 2):
+            start = time.perf_counter()
+            optimizer.zero_grad(set_to_none=True)
+            reconstruction_loss(cae(batch), batch).backward()
+            optimizer.step()
+            if step >= 2:
+                durations.append(time.perf_counter() - start)
+        channels = ",".join(map(str, run.model.cae.channels))
+        print(f"  {name:<6} channels {channels:<20} training "
+              f"{32 / statistics.median(durations):7.1f} images/s")
+        cae.eval()
+        single = batch[:1]
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            with torch.no_grad():
+                for _ in range(5):
+                    cae.encoder(single)
+                latencies = []
+                for _ in range(50):
+                    start = time.perf_counter()
+                    cae.encoder(single)
+                    latencies.append(time.perf_counter() - start)
+            print(f"         encoder batch 1, {threads} thread{'s' if threads > 1 else ' '}: "
+                  f"median {1e3 * statistics.median(latencies):6.2f} ms, "
+                  f"min {1e3 * min(latencies):6.2f} ms")
+        torch.set_num_threads(2)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--epochs-per-round", type=int, default=4)
+    parser.add_argument("--cae-steps", type=int, default=6)
+    arguments = parser.parse_args()
+    print(f"torch {torch.__version__}, CPU capability {torch.backends.cpu.get_cpu_capability()}")
+    benchmark_mtrnn(arguments.rounds, arguments.epochs_per_round)
+    benchmark_cae(arguments.cae_steps)
+
+
+if __name__ == "__main__":
+    main()
