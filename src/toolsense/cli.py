@@ -124,6 +124,33 @@ def collect(
         raise typer.Exit(code=1)
 
 
+@app.command()
+def train(
+    data: Path = typer.Option(..., help="dataset folder (from `toolsense collect`)"),
+    out: Path = typer.Option(..., help="model folder (created; a rerun resumes training)"),
+    preset: str = typer.Option("quick", help="model preset: tiny | quick | paper"),
+    modalities: str = typer.Option("image,force,tactile", help="inputs besides motor and grip"),
+) -> None:
+    """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
+    from .data.episodes import DatasetError
+    from .experiments.datasets import load_sequences
+    from .model import ModelFormatError, SequenceFormatError, TrainingStateError, rich_progress
+    from .model.config import ConfigError, Modalities, preset as model_preset
+
+    try:
+        config = model_preset(preset, Modalities.parse(modalities))
+        cae = config.model.cae
+        sequences = load_sequences(data, cae.image_height, cae.image_width)
+        with rich_progress() as progress:
+            from .model import train_model
+
+            model = train_model(sequences, config, out, progress=progress)
+    except (ConfigError, DatasetError, ModelFormatError, SequenceFormatError, TrainingStateError) as error:
+        _fail(str(error))
+    final = model.curves.mtrnn_loss[-1] if model.curves.mtrnn_loss else float("nan")
+    typer.echo(f"trained on {len(sequences)} sequences ({modalities}); final MTRNN loss {final:.4g}; model in {out}")
+
+
 @dataset_app.command("info")
 def dataset_info(folder: Path) -> None:
     """Summarise a dataset: episodes per ingredient and amount, steps, image size, attempts."""

@@ -1,0 +1,41 @@
+"""`toolsense train` on a tiny recorded dataset: trains, writes the model folder, resumes, refuses bad data."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+import toolsense  # noqa: F401
+from toolsense.cli import app
+from toolsense.data.episodes import write_episode
+from toolsense.data.recording import record_episode
+from toolsense.world import Kitchen, default_catalogue, world_preset
+
+
+def still(kitchen: Kitchen):
+    return np.repeat(kitchen.command[None], kitchen.config.motion_steps, axis=0), {"policy": "still"}
+
+
+def test_train_on_recorded_episodes_then_resume(tmp_path):
+    config = world_preset("tiny").replace(stir_steps=10, motion_steps=6)
+    catalogue = default_catalogue()
+    data = tmp_path / "data"
+    for name, amount in (("rice", 300), ("bread", 1)):
+        kitchen = Kitchen(catalogue[name], amount, config)
+        episode, _ = record_episode(kitchen, seed=0, planner=still)
+        write_episode(data / f"{name}_{amount}_rep0.h5", episode)
+    runner = CliRunner()
+    args = ["train", "--data", str(data), "--out", str(tmp_path / "model"), "--preset", "tiny"]
+    first = runner.invoke(app, args)
+    assert first.exit_code == 0, first.output
+    assert "trained on 2 sequences" in first.output
+    written = sorted(p.name for p in (tmp_path / "model").iterdir())
+    assert any(name.endswith(".safetensors") for name in written) and any(name.endswith(".json") for name in written)
+    again = runner.invoke(app, args)  # complete: returns the same model without retraining
+    assert again.exit_code == 0 and again.output.splitlines()[-1] == first.output.splitlines()[-1]
+    bad = runner.invoke(app, ["train", "--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "m2"), "--preset", "tiny"])
+    assert bad.exit_code == 2 and "nowhere" in bad.output and "Traceback" not in bad.output
+    wrong = runner.invoke(app, args[:-2] + ["--preset", "tiny", "--modalities", "smell"])
+    assert wrong.exit_code == 2 and "smell" in wrong.output
