@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from toolsense.model.config import CAEConfig, preset
 from toolsense.model.sequences import SequenceArrays
@@ -48,6 +49,16 @@ def two_families(cae: CAEConfig, per_family: int = 4, length: int = 40
     """``per_family`` sequences of each family, families alternating."""
     return [synthetic_sequence(family, repetition, length, cae)
             for repetition in range(per_family) for family in (0, 1)]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def single_thread():
+    """Tiny networks gain nothing from threads, and on a busy machine each parallel region can
+    wait for a descheduled thread: run the model tests on one."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="session")
