@@ -46,7 +46,7 @@ def test_write_read_roundtrip_is_exact(recorded, tmp_path):
     assert np.array_equal(loaded.state_motion, episode.state_motion)
     assert loaded.meta == episode.meta
     assert list_episodes(tmp_path) == [path]
-    assert not any(p.suffix == ".part" for p in tmp_path.iterdir())
+    assert [p.name for p in tmp_path.iterdir()] == ["ep.h5"]  # no temporary file left behind
 
 
 def test_replay_from_the_recorded_state_reproduces_the_motion_part(recorded):

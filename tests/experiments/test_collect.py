@@ -42,7 +42,7 @@ def test_failed_trials_are_retried_then_given_up_and_recorded(tmp_path):
     manifest = json.loads((tmp_path / "collect.json").read_text())
     assert manifest["planned"] == ["bread_1_rep0", "bread_1_rep1"] and manifest["complete"] == []
     assert all("tool_selection" in failure for e in manifest["episodes"] for failure in e["failures"])
-    assert not list(tmp_path.glob("*.h5")) and not list(tmp_path.glob(".*part"))
+    assert not list(tmp_path.glob("*.h5")) and not list(tmp_path.glob(".*.part*"))
 
 
 def test_complete_episodes_are_skipped_on_rerun(tmp_path):

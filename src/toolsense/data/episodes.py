@@ -24,14 +24,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
+
+from ..atomic import atomic_path
 
 FORMAT_VERSION = 1
 LOWDIM = {"joints": 7, "grip": 1, "force": 6, "tactile": 4}
@@ -87,40 +87,27 @@ def episode_name(ingredient: str, amount: float, repetition: int) -> str:
     return f"{ingredient.replace(' ', '_')}_{amount:g}_rep{repetition}"
 
 
-def _atomic_h5(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".h5.part", dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
-
-
 def write_episode(path: str | Path, episode: Episode) -> Path:
     """Validate, then write atomically (temporary file in the same folder, then rename)."""
     path = Path(path)
     _validate(episode, str(path))
-    tmp = _atomic_h5(path)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format_version"] = FORMAT_VERSION
-            f.attrs["meta"] = json.dumps(asdict(episode.meta), sort_keys=True)
-            obs = f.create_group("obs")
-            image = episode.obs["image"]
-            obs.create_dataset("image", data=image, dtype=np.uint8, compression="gzip", compression_opts=4,
-                               chunks=(1, *image.shape[1:]))
-            for key in LOWDIM:
-                obs.create_dataset(key, data=episode.obs[key].astype(np.float32))
-            f.create_group("action").create_dataset("command", data=episode.command.astype(np.float32))
-            sim = f.create_group("sim")
-            if episode.qpos is not None:
-                sim.create_dataset("qpos", data=episode.qpos.astype(np.float32), compression="gzip", compression_opts=4)
-            for key in ("state_reset", "state_motion", "command_motion"):
-                value = getattr(episode, key)
-                if value is not None:
-                    sim.create_dataset(key, data=np.asarray(value, dtype=np.float64))
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["meta"] = json.dumps(asdict(episode.meta), sort_keys=True)
+        obs = f.create_group("obs")
+        image = episode.obs["image"]
+        obs.create_dataset("image", data=image, dtype=np.uint8, compression="gzip", compression_opts=4,
+                           chunks=(1, *image.shape[1:]))
+        for key in LOWDIM:
+            obs.create_dataset(key, data=episode.obs[key].astype(np.float32))
+        f.create_group("action").create_dataset("command", data=episode.command.astype(np.float32))
+        sim = f.create_group("sim")
+        if episode.qpos is not None:
+            sim.create_dataset("qpos", data=episode.qpos.astype(np.float32), compression="gzip", compression_opts=4)
+        for key in ("state_reset", "state_motion", "command_motion"):
+            value = getattr(episode, key)
+            if value is not None:
+                sim.create_dataset(key, data=np.asarray(value, dtype=np.float64))
     return path
 
 
@@ -214,7 +201,7 @@ def read_episode(path: str | Path, *, images: bool = True) -> Episode:
 
 
 def list_episodes(folder: str | Path) -> list[Path]:
-    """Finished episode files in a dataset folder (temporary ``.part`` files are never listed)."""
+    """Finished episode files in a dataset folder (hidden temporary files are never listed)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise DatasetError(f"{folder}: not a dataset folder")

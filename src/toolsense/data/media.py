@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from ..atomic import atomic_path
 
 SENSOR_PANELS = (
     ("joints", "arm joints (rad) / gripper (m)"),
@@ -14,13 +14,6 @@ SENSOR_PANELS = (
     ("tactile", "touch (N)"),
     ("grip", "grip strength (N)"),
 )
-
-
-def _atomic_target(path: Path) -> tuple[Path, Path]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    return path, Path(tmp)
 
 
 def plot_sensors(traces: dict[str, np.ndarray], path: str | Path, title: str = "", control_hz: float = 10.0,
@@ -45,10 +38,10 @@ def plot_sensors(traces: dict[str, np.ndarray], path: str | Path, title: str = "
     if title:
         axes[0].set_title(title)
     fig.tight_layout()
-    final, tmp = _atomic_target(Path(path))
-    fig.savefig(tmp, dpi=110, format=final.suffix.lstrip(".") or "png")
+    final = Path(path)
+    with atomic_path(final) as tmp:
+        fig.savefig(tmp, dpi=110, format=final.suffix.lstrip(".") or "png")
     plt.close(fig)
-    os.replace(tmp, final)
     return final
 
 
@@ -59,15 +52,15 @@ def write_video(frames: np.ndarray, path: str | Path, fps: float = 10.0, scale: 
     frames = np.asarray(frames, dtype=np.uint8)
     if scale > 1:
         frames = frames.repeat(scale, axis=1).repeat(scale, axis=2)
-    final, tmp = _atomic_target(Path(path))
-    if final.suffix.lower() == ".gif":
-        imageio.mimsave(tmp, list(frames), format="GIF", duration=1.0 / fps)
-    else:
-        with imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=1,
-                                pixelformat="yuv420p") as writer:
-            for frame in frames:
-                writer.append_data(frame)
-    os.replace(tmp, final)
+    final = Path(path)
+    with atomic_path(final) as tmp:
+        if final.suffix.lower() == ".gif":
+            imageio.mimsave(tmp, list(frames), format="GIF", duration=1.0 / fps)
+        else:
+            with imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=1,
+                                    pixelformat="yuv420p") as writer:
+                for frame in frames:
+                    writer.append_data(frame)
     return final
 
 

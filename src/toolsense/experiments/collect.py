@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import os
-import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,6 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..data.episodes import DatasetError, episode_name, read_episode, write_episode
 from ..data.recording import MotionPlanner, record_episode
 from ..world import Kitchen, default_catalogue, world_preset
@@ -187,7 +186,5 @@ def _write_manifest(out: Path, settings: CollectSettings, specs: list[EpisodeSpe
         "complete": sorted(p.stem for p in out.glob("*.h5") if not p.name.startswith(".")),
         "episodes": [previous[name] for name in sorted(previous)],
     }
-    fd, tmp = tempfile.mkstemp(prefix=".collect.", suffix=".json", dir=out)
-    with os.fdopen(fd, "w") as handle:
-        json.dump(manifest, handle, indent=2)
-    os.replace(tmp, manifest_path)
+    with atomic_path(manifest_path) as tmp:
+        tmp.write_text(json.dumps(manifest, indent=2))
