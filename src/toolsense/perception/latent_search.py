@@ -1,0 +1,120 @@
+"""Active perception: search the initial slow-context state Cs(0) that explains what was sensed.
+
+Eq. 8 of the paper: with the weights frozen and the network run fully closed-loop (feedback rate
+1.0), minimise the prediction error of the sensor dimensions (image features, tactile, force)
+over the active perception steps with respect to Cs(0) alone. Two modes:
+
+- ``paper``: plain gradient descent from Cs(0) = 0 for a fixed number of iterations (10,000 in the
+  paper; its step size is not given, so ``paper_learning_rate`` is our choice, a setting);
+- ``fast``: score every training sequence's learned Cs(0) in one batched forward pass, refine
+  the best few together with Adam, stop when the best loss stops improving.
+
+Both return the Cs(0) found, the loss curve, and the loss of every training latent (how familiar
+the ingredient looks: a low minimum means it resembles a trained one).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..model.trained import TrainedModel
+
+MODES = ("paper", "fast")
+
+
+class SearchError(ValueError):
+    """Invalid search settings or observations."""
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    mode: str = "fast"
+    paper_iterations: int = 10_000
+    paper_learning_rate: float = 1e-3
+    fast_candidates: int = 4
+    fast_learning_rate: float = 0.05
+    fast_max_iterations: int = 400
+    fast_patience: int = 25  # stop after this many iterations without a relative gain ...
+    fast_tolerance: float = 1e-4  # ... larger than this
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise SearchError(f"search settings: field 'mode': expected one of {MODES}, got {self.mode!r}")
+        for name in ("paper_iterations", "fast_candidates", "fast_max_iterations", "fast_patience"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise SearchError(f"search settings: field {name!r}: expected a positive integer, got {value!r}")
+        for name in ("paper_learning_rate", "fast_learning_rate", "fast_tolerance"):
+            if not getattr(self, name) > 0:
+                raise SearchError(f"search settings: field {name!r}: must be positive")
+
+
+@dataclass
+class SearchResult:
+    slow_state: np.ndarray  # (slow,) the Cs(0) found
+    loss: float
+    loss_curve: list[float]
+    training_losses: np.ndarray  # (num_training_sequences,) Eq. 8 loss of each learned Cs(0)
+    iterations: int
+    seconds: float
+    mode: str
+    trajectory: list[np.ndarray] = field(default_factory=list)  # Cs(0) every few iterations (Fig. 7)
+
+    @property
+    def nearest_training(self) -> int:
+        """Index of the training sequence whose learned Cs(0) explains the observations best."""
+        return int(np.argmin(self.training_losses))
+
+
+def search_latent(model: TrainedModel, observations: np.ndarray, settings: SearchSettings = SearchSettings(),
+                  record_every: int = 50) -> SearchResult:
+    """Eq. 8 search over ``observations``: the IO matrix of the perception part, T(0) .. T(t_ap)."""
+    observed = np.asarray(observations, dtype=np.float32)
+    io_size = model.config.model.io_size
+    if observed.ndim != 2 or observed.shape[1] != io_size or observed.shape[0] < 2:
+        raise SearchError(f"observations: expected (steps >= 2, {io_size}), got {observed.shape}")
+    if not np.all(np.isfinite(observed)):
+        raise SearchError("observations: contain NaN or inf")
+    start = time.perf_counter()
+    target = torch.as_tensor(observed, device=model.device)
+    table = model.initial_slow_states()
+    with torch.no_grad():
+        training_losses = model.perception_losses(table, target).cpu().numpy()
+    slow = table.shape[1]
+    if settings.mode == "paper":
+        candidates = torch.zeros(1, slow, device=model.device, requires_grad=True)
+        optimizer = torch.optim.SGD([candidates], lr=settings.paper_learning_rate)
+        iterations, patience = settings.paper_iterations, None
+    else:
+        best = np.argsort(training_losses)[: settings.fast_candidates]
+        candidates = table[torch.as_tensor(best, device=model.device)].clone().requires_grad_(True)
+        optimizer = torch.optim.Adam([candidates], lr=settings.fast_learning_rate)
+        iterations, patience = settings.fast_max_iterations, settings.fast_patience
+    curve: list[float] = []
+    trajectory: list[np.ndarray] = []
+    best_loss, best_state, since_gain = np.inf, candidates[0].detach().cpu().numpy().copy(), 0
+    done = 0
+    for done in range(1, iterations + 1):
+        optimizer.zero_grad()
+        losses = model.perception_losses(candidates, target)
+        index = int(torch.argmin(losses))
+        value = float(losses[index].detach())
+        if value < best_loss * (1 - settings.fast_tolerance):
+            since_gain = 0
+        else:
+            since_gain += 1
+        if value < best_loss:
+            best_loss, best_state = value, candidates[index].detach().cpu().numpy().copy()
+        curve.append(value)
+        if (done - 1) % record_every == 0:
+            trajectory.append(candidates[index].detach().cpu().numpy().copy())
+        if patience is not None and since_gain >= patience:
+            break
+        losses.sum().backward()
+        optimizer.step()
+    return SearchResult(best_state, best_loss, curve, training_losses, done, time.perf_counter() - start,
+                        settings.mode, trajectory)

@@ -1,0 +1,57 @@
+"""Eq. 8 latent search: recover a known Cs(0) from the sequence it generates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from synthetic_sequences import two_families
+from toolsense.model.config import preset
+from toolsense.model.training import train_model
+from toolsense.perception import SearchError, SearchSettings, search_latent
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    torch.set_num_threads(1)
+    config = preset("tiny")
+    sequences = two_families(config.model.cae)
+    model = train_model(sequences, config, tmp_path_factory.mktemp("model"))
+    return model, sequences
+
+
+def generated_from(model, slow_state: torch.Tensor, first_datum_of, steps: int) -> np.ndarray:
+    """The closed-loop (feedback 1.0) sequence the network produces from ``slow_state``."""
+    io = model.io_matrix(first_datum_of)[:steps]
+    predictions = model.rollout(slow_state[None], io, feedback_rate=1.0).predictions[0].detach().numpy()
+    return np.concatenate([io[:1], predictions[: steps - 1]])
+
+
+@pytest.mark.parametrize("mode", ["fast", "paper"])
+def test_search_recovers_a_known_initial_slow_state(trained, mode):
+    model, sequences = trained
+    table = model.initial_slow_states()
+    truth = 0.75 * table[0] + 0.25 * table[2]  # near family 0, not any training latent
+    observed = generated_from(model, truth, sequences[0], steps=20)
+    settings = SearchSettings(mode=mode, paper_iterations=3000, paper_learning_rate=0.05)
+    result = search_latent(model, observed, settings)
+    between = float(torch.linalg.norm(table[0] - table[1]))
+    error = float(np.linalg.norm(result.slow_state - truth.numpy()))
+    print(f"{mode}: loss {result.loss:.2e} after {result.iterations} iterations, Cs(0) error {error:.3f} "
+          f"(families {between:.3f} apart)")
+    # measured: fast 3e-5 / 0.002 in ~26 iterations; paper (3000 plain steps) 6e-3 / 0.04
+    assert result.loss < (1e-3 if mode == "fast" else 1e-2)
+    assert error < 0.1 * between
+    assert result.nearest_training in (0, 2, 4, 6)  # a family-0 sequence explains it best
+    assert result.loss == pytest.approx(min(result.loss_curve))
+
+
+def test_bad_settings_and_observations_are_refused(trained):
+    model, _ = trained
+    with pytest.raises(SearchError, match="'mode'"):
+        SearchSettings(mode="guess")
+    with pytest.raises(SearchError, match="observations"):
+        search_latent(model, np.zeros((5, 3)))
+    with pytest.raises(SearchError, match="NaN"):
+        search_latent(model, np.full((5, model.config.model.io_size), np.nan))
