@@ -151,6 +151,57 @@ def train(
     typer.echo(f"trained on {len(sequences)} sequences ({modalities}); final MTRNN loss {final:.4g}; model in {out}")
 
 
+@app.command()
+def run(
+    model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
+    ingredient: str = typer.Option(..., help="catalogue name (or one from --ingredients)"),
+    amount: Optional[float] = typer.Option(None, help="ml or blocks; default: the largest listed"),
+    seed: int = typer.Option(0),
+    preset: str = typer.Option("quick", help="world preset"),
+    search: str = typer.Option("fast", help="latent search: fast | paper"),
+    out: Path = typer.Option(Path("runs/trials"), help="folder for the trial JSON (and video)"),
+    video: Optional[Path] = typer.Option(None, help="also write a video of the trial (mp4 or gif)"),
+    ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
+) -> None:
+    """One closed-loop trial: stir, search Cs(0), generate the motion online, judge the stages."""
+    import json
+
+    from .atomic import atomic_path
+    from .control.closed_loop import ClosedLoop, LoopError, LoopSettings
+    from .data.media import write_episode_video
+    from .model import ModelFormatError, load_model
+    from .perception import SearchError, SearchSettings
+    from .world import IngredientError, Kitchen, WorldConfigError, WorldUnstableError, default_catalogue, world_preset
+
+    try:
+        trained = load_model(model)
+        chosen = default_catalogue(ingredients_file)[ingredient]
+        kitchen = Kitchen(chosen, chosen.amounts[-1] if amount is None else amount, world_preset(preset))
+        loop = ClosedLoop(trained, LoopSettings(search=SearchSettings(mode=search)))
+        record = loop.run(kitchen, seed, keep_arrays=video is not None)
+    except (ModelFormatError, IngredientError, WorldConfigError, SearchError, LoopError) as error:
+        _fail(str(error))
+    except WorldUnstableError as error:
+        _fail(f"unstable simulation (trial invalid): {error}")
+    stem = f"{chosen.name.replace(' ', '_')}_{kitchen.amount:g}_seed{seed}"
+    with atomic_path(out / f"{stem}.json") as tmp:
+        tmp.write_text(json.dumps(record.to_dict(), indent=2))
+    if video is not None:
+        traces = {key: record.arrays[key] for key in ("joints", "force", "tactile", "grip")}
+        write_episode_video(record.arrays["image"], traces, video, phase_boundary=kitchen.config.stir_steps,
+                            title=f"{chosen.name} {kitchen.amount:g} {chosen.kind.amount_unit}, seed {seed}")
+    stages = record.stages
+    typer.echo(f"tool: {record.first_tool or 'none'} (right: {stages['right_tool']}), mean grip {record.mean_grip:.1f} N")
+    typer.echo("stages: " + ", ".join(f"{name} {'ok' if stages[name] else 'FAILED'}"
+                                      for name in ("tool_selection", "tool_grasping", "picking_up", "pouring")))
+    if stages["failure"]:
+        typer.echo(f"why: {stages['failure']}")
+    typer.echo(f"Cs(0) = [{', '.join(f'{v:.3f}' for v in record.slow_state)}] ({record.search_mode} search, "
+               f"loss {record.search_loss:.4g}, {record.search_iterations} iterations, {record.search_seconds:.2f} s); "
+               f"closest training sequence: {record.nearest_training['name']}")
+    typer.echo(f"trial record: {out / (stem + '.json')}")
+
+
 @dataset_app.command("info")
 def dataset_info(folder: Path) -> None:
     """Summarise a dataset: episodes per ingredient and amount, steps, image size, attempts."""

@@ -7,23 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from ..data.episodes import DatasetError, list_episodes, read_episode
+from ..data.images import ImageSizeError, fit_image_size
 from ..model.sequences import SequenceArrays
-
-
-def fit_image_size(images: np.ndarray, height: int, width: int, where: str) -> np.ndarray:
-    """Frames at the CAE's input size: unchanged, or block-averaged by a whole factor.
-
-    The paper feeds the camera image to the CAE as it is (128 x 96); small presets record small
-    frames, and a CAE narrower still can take them averaged down by an integer factor.
-    """
-    _, h, w, _ = images.shape
-    if (h, w) == (height, width):
-        return images
-    if h % height or w % width or h // height != w // width:
-        raise DatasetError(f"{where}: field 'obs/image': frames of {w}x{h} do not reduce to the model's {width}x{height}")
-    factor = h // height
-    reduced = images.reshape(images.shape[0], height, factor, width, factor, 3).mean(axis=(2, 4))
-    return np.round(reduced).astype(np.uint8)
 
 
 def load_sequences(folder: str | Path, image_height: int, image_width: int) -> list[SequenceArrays]:
@@ -35,8 +20,12 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int) -> l
     for path in paths:
         episode = read_episode(path)
         obs = episode.obs
+        try:
+            image = fit_image_size(obs["image"], image_height, image_width, f"{path}: field 'obs/image'")
+        except ImageSizeError as error:
+            raise DatasetError(str(error)) from None
         sequences.append(SequenceArrays(
-            image=fit_image_size(obs["image"], image_height, image_width, str(path)),
+            image=image,
             joints=obs["joints"].astype(np.float32), grip=obs["grip"].astype(np.float32),
             force=obs["force"].astype(np.float32), tactile=obs["tactile"].astype(np.float32),
             ingredient=episode.meta.ingredient, amount=float(episode.meta.amount), name=path.stem,

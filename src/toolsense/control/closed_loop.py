@@ -1,0 +1,177 @@
+"""The closed loop in the kitchen: stir and sense, search Cs(0), then generate the motion online.
+
+One trial (paper, Sec. III-B and IV-B):
+
+1. reset the world with an ingredient, amount and seed; run the fixed stirring motion and keep
+   what the robot senses (the active perception part);
+2. encode the frames with the CAE, scale the rest to [-0.9, 0.9] with the model's bounds, and
+   search Cs(0) by Eq. 8 (``toolsense.perception``);
+3. the gap: the spatula is taken away (not sensed, as in the paper);
+4. motion generation at 10 Hz: every step the live observation is mixed with the network's own
+   prediction at the generation feedback rate (0.8: 20 % live data), the MTRNN steps once, and
+   the predicted joint angles, gripper opening and grip strength are sent to the robot;
+5. the four-stage judge scores the trial.
+
+How the network's state enters the motion part (the paper does not say): from the Cs(0) found,
+the network is re-run over the recorded stirring data at ``entry_feedback_rate`` (default: the
+generation rate), exactly as a training sequence flows from its perception part into its motion
+part; its prediction after the last stirring step is the first motion command.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..data.images import ImageSizeError, fit_image_size
+from ..model.mtrnn import mix_feedback
+from ..model.normalize import assemble_io
+from ..model.trained import TrainedModel
+from ..perception import SearchSettings, search_latent
+from ..world.judge import JudgeSettings, TrialMonitor
+from ..world.kitchen import Kitchen, Observation
+
+
+class LoopError(ValueError):
+    """A model and a world that cannot work together (image size, modalities, dimensions)."""
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    search: SearchSettings = SearchSettings()
+    entry_feedback_rate: float | None = None  # None: the model's generation feedback rate
+    judge: JudgeSettings = JudgeSettings()
+
+
+@dataclass
+class TrialRecord:
+    """What one closed-loop trial chose and achieved (JSON-able through ``to_dict``)."""
+
+    ingredient: str
+    amount: float
+    unit: str
+    seed: int
+    search_mode: str
+    slow_state: list[float]
+    search_loss: float
+    search_iterations: int
+    search_seconds: float
+    nearest_training: dict[str, Any]
+    first_tool: str | None
+    mean_grip: float
+    stages: dict[str, Any]
+    step_ms: float  # mean cost of one motion-generation step (encode + MTRNN + de-normalise)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    @property
+    def success(self) -> bool:
+        return bool(self.stages.get("success"))
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out.pop("arrays")
+        return out
+
+
+class ClosedLoop:
+    """A trained model driving the kitchen's robot."""
+
+    def __init__(self, model: TrainedModel, settings: LoopSettings = LoopSettings()) -> None:
+        self.model = model
+        self.settings = settings
+        config = model.config.model
+        self.layout = config.io_layout
+        self.generation_rate = config.mtrnn.feedback_rate_generation
+        self.entry_rate = settings.entry_feedback_rate if settings.entry_feedback_rate is not None else self.generation_rate
+        self.cae = config.cae
+
+    def check_world(self, kitchen: Kitchen) -> None:
+        config = kitchen.config
+        try:
+            fit_image_size(np.zeros((1, config.image_height, config.image_width, 3), np.uint8),
+                           self.cae.image_height, self.cae.image_width, "world camera")
+        except ImageSizeError as error:
+            raise LoopError(str(error)) from None
+
+    def io_rows(self, observations: list[Observation]) -> np.ndarray:
+        """The (T, io) matrix of observations in the model's layout: CAE features and scaled data."""
+        blocks = {
+            "motor": np.stack([o.joints for o in observations]),
+            "grip": np.stack([o.grip for o in observations]),
+            "force": np.stack([o.force for o in observations]),
+            "tactile": np.stack([o.tactile for o in observations]),
+        }
+        if self.model.config.model.modalities.image:
+            images = fit_image_size(np.stack([o.image for o in observations]), self.cae.image_height, self.cae.image_width)
+            blocks["image"] = self.model.encode_images(images)
+        return assemble_io(self.layout, self.model.normalizer, blocks)
+
+    def action_from(self, prediction: torch.Tensor) -> np.ndarray:
+        """The robot command from the network's IO prediction: joints, opening, grip in data units."""
+        values = self.model.split_io(prediction[0])
+        motor, grip = values["motor"], values["grip"]
+        return np.concatenate([motor[:6], motor[6:7], grip[:1]])
+
+    def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
+        self.check_world(kitchen)
+        config = kitchen.config
+        first = kitchen.reset(seed)
+        stirring: list[Observation] = []
+        for t in range(config.stir_steps):
+            stirring.append(kitchen.step(kitchen.stir_action(t)))
+        observed = self.io_rows(stirring)
+        result = search_latent(self.model, observed, self.settings.search)
+        mtrnn = self.model.mtrnn
+        device = self.model.device
+        with torch.no_grad():
+            slow = torch.as_tensor(result.slow_state[None], dtype=torch.float32, device=device)
+            internal = mtrnn.initial_state(slow)
+            rows = torch.as_tensor(observed, dtype=torch.float32, device=device)
+            prediction = rows[:1]
+            for t in range(config.stir_steps):
+                io_input = rows[t:t + 1] if t == 0 else mix_feedback(prediction, rows[t:t + 1], self.entry_rate)
+                internal = mtrnn.step(internal, io_input)
+                prediction = mtrnn.prediction(internal)
+        kitchen.remove_spatula()
+        monitor = TrialMonitor(kitchen, self.settings.judge)
+        grips, images, traces = [], [], {key: [] for key in ("joints", "grip", "force", "tactile")}
+        step_seconds = 0.0
+        for _ in range(config.motion_steps):
+            tick = time.perf_counter()
+            action = self.action_from(prediction)
+            step_seconds += time.perf_counter() - tick
+            observation = kitchen.step(action)
+            monitor.observe()
+            grips.append(float(kitchen.command[7]))
+            tick = time.perf_counter()
+            with torch.no_grad():
+                live = torch.as_tensor(self.io_rows([observation]), dtype=torch.float32, device=device)
+                internal = mtrnn.step(internal, mix_feedback(prediction, live, self.generation_rate))
+                prediction = mtrnn.prediction(internal)
+            step_seconds += time.perf_counter() - tick
+            if keep_arrays:
+                images.append(observation.image)
+                for key in traces:
+                    traces[key].append(getattr(observation, key))
+        record = monitor.verdict()
+        nearest = self.model.latent_codes[result.nearest_training]
+        arrays: dict[str, np.ndarray] = {}
+        if keep_arrays:
+            arrays = {"image": np.stack([o.image for o in [first, *stirring]][1:] + images),
+                      **{key: np.concatenate([np.stack([getattr(o, key) for o in stirring]), np.stack(v)])
+                         for key, v in traces.items()},
+                      "search_loss": np.asarray(result.loss_curve)}
+        return TrialRecord(
+            ingredient=kitchen.ingredient.name, amount=kitchen.amount, unit=kitchen.ingredient.kind.amount_unit,
+            seed=int(seed), search_mode=result.mode, slow_state=[float(v) for v in result.slow_state],
+            search_loss=float(result.loss), search_iterations=result.iterations,
+            search_seconds=float(result.seconds),
+            nearest_training={"index": nearest.index, "name": nearest.name, "ingredient": nearest.ingredient,
+                              "amount": nearest.amount},
+            first_tool=record.first_tool, mean_grip=float(np.mean(grips)) if grips else 0.0,
+            stages=record.to_dict(), step_ms=1000.0 * step_seconds / max(config.motion_steps, 1), arrays=arrays,
+        )

@@ -1,0 +1,91 @@
+"""The closed loop end to end on tiny sizes: stir, search Cs(0), generate online, judge.
+
+The model here is trained on tiny recorded episodes whose motion part holds still, so the trial
+is not expected to succeed: these tests check the mechanics, determinism and refusals.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import toolsense  # noqa: F401
+from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings
+from toolsense.data.recording import record_episode
+from toolsense.experiments.datasets import load_sequences
+from toolsense.data.episodes import write_episode
+from toolsense.model.config import preset
+from toolsense.model.training import train_model
+from toolsense.perception import SearchSettings
+from toolsense.world import Kitchen, default_catalogue, world_preset
+
+
+def still(kitchen: Kitchen):
+    return np.repeat(kitchen.command[None], kitchen.config.motion_steps, axis=0), {"policy": "still"}
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    torch.set_num_threads(1)
+    world = world_preset("tiny").replace(stir_steps=10, motion_steps=6)
+    catalogue = default_catalogue()
+    data = tmp_path_factory.mktemp("data")
+    for name, amount in (("rice", 300), ("bread", 1)):
+        episode, _ = record_episode(Kitchen(catalogue[name], amount, world), seed=0, planner=still)
+        write_episode(data / f"{name}_{amount}_rep0.h5", episode)
+    config = preset("tiny")
+    sequences = load_sequences(data, config.model.cae.image_height, config.model.cae.image_width)
+    model = train_model(sequences, config, tmp_path_factory.mktemp("model"))
+    return model, world, catalogue
+
+
+def test_one_trial_runs_both_parts_and_is_judged(setup):
+    model, world, catalogue = setup
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode="fast", fast_max_iterations=50)))
+    record = loop.run(Kitchen(catalogue["milk"], 600, world), seed=3, keep_arrays=True)
+    assert record.search_iterations >= 1 and np.isfinite(record.search_loss)
+    assert record.nearest_training["ingredient"] in ("rice", "bread")
+    assert set(record.stages) >= {"tool_selection", "tool_grasping", "picking_up", "pouring", "failure"}
+    assert record.arrays["image"].shape[0] == world.episode_steps and record.arrays["force"].shape == (world.episode_steps, 6)
+    json.dumps(record.to_dict())  # the trial record is plain JSON
+    assert record.step_ms > 0
+
+
+def test_same_seed_same_trial(setup):
+    model, world, catalogue = setup
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode="fast", fast_max_iterations=30)))
+    first = loop.run(Kitchen(catalogue["rice"], 300, world), seed=5).to_dict()
+    second = loop.run(Kitchen(catalogue["rice"], 300, world), seed=5).to_dict()
+    for record in (first, second):
+        record.pop("search_seconds"), record.pop("step_ms")
+    assert first == second
+
+
+def test_a_world_whose_camera_does_not_fit_the_model_is_refused(setup):
+    model, world, catalogue = setup
+    odd = world.replace(image_width=50, image_height=40)
+    with pytest.raises(LoopError, match="do not reduce"):
+        ClosedLoop(model).run(Kitchen(catalogue["rice"], 300, odd), seed=0)
+
+
+def test_run_command_prints_choices_and_writes_the_trial(setup, tmp_path):
+    from typer.testing import CliRunner
+
+    from toolsense.cli import app
+    from toolsense.model import save_model
+
+    model, _, _ = setup
+    save_model(model, tmp_path / "model")
+    result = CliRunner().invoke(app, ["run", "--model", str(tmp_path / "model"), "--ingredient", "milk",
+                                      "--seed", "1", "--preset", "tiny", "--out", str(tmp_path / "trials"),
+                                      "--video", str(tmp_path / "trial.gif")])
+    assert result.exit_code == 0, result.output
+    assert "stages: tool_selection" in result.output and "Cs(0) = [" in result.output
+    record = json.loads((tmp_path / "trials" / "milk_600_seed1.json").read_text())
+    assert record["ingredient"] == "milk" and len(record["slow_state"]) == model.config.model.mtrnn.slow_size
+    assert (tmp_path / "trial.gif").stat().st_size > 1000
+    missing = CliRunner().invoke(app, ["run", "--model", str(tmp_path / "nope"), "--ingredient", "milk"])
+    assert missing.exit_code == 2 and "nope" in missing.output and "Traceback" not in missing.output
