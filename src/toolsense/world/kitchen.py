@@ -106,7 +106,6 @@ class Kitchen:
         self.home = self.stir_targets[0].copy()
         m = self.model
         self._arm_qpos = np.array([m.joint(n).qposadr[0] for n in ARM_JOINTS])
-        self._arm_dof = np.array([m.joint(n).dofadr[0] for n in ARM_JOINTS])
         self._finger_qpos = np.array([m.joint(n).qposadr[0] for n in FINGER_JOINTS])
         self._arm_act = np.array([m.actuator(f"{n}_servo").id for n in ARM_JOINTS])
         self._finger_act = np.array([m.actuator(f"{n}_servo").id for n in FINGER_JOINTS])
@@ -366,7 +365,6 @@ class Kitchen:
                            lay.table_height + lay.bowl_height + 0.03)
         ladle = self._in_ladle_cup(positions, extent)
         turner = self._on_turner_blade(positions, extent)
-        spatula_pos, _ = self.tool_pose("spatula")
         spilled = positions[:, 2] < lay.table_height + 2.5 * extent
         out[spilled] = LOCATIONS.index("spilled")
         out[pot] = LOCATIONS.index("pot")

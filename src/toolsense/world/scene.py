@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from .config import WorldConfig
-from .geometry import look_at_xyaxes, mat_to_quat, quat_axis_angle, quat_mul
+from .geometry import look_at_xyaxes, mat_to_quat, quat_axis_angle, quat_mul, quat_to_mat
 from .ingredients import Ingredient
 
 FIXTURE, ITEM, ROBOT = 1, 2, 4
@@ -125,8 +125,6 @@ def _round_container(body: mujoco.MjsBody, prefix: str, radius: float, height: f
     """
     frame_quat = np.array([1.0, 0, 0, 0]) if frame_quat is None else np.asarray(frame_quat, float)
     frame_pos = np.asarray(frame_pos, float)
-    from .geometry import quat_to_mat
-
     rot = quat_to_mat(frame_quat)
     bottom_half = (bottom_thickness or thickness) / 2
     piece_mass = None if mass_total is None else mass_total / (segments + 1)
@@ -225,8 +223,6 @@ def tool_rotation(elevation: float, yaw: float = 0.0, roll: float = 0.0) -> np.n
     toward its grip end. ``yaw`` turns the whole tool about the vertical; ``roll`` turns it about
     its own handle (a wrist roll: positive tips a ladle's opening toward the robot's left).
     """
-    from .geometry import quat_to_mat
-
     pitch = quat_to_mat(quat_axis_angle((0, 1, 0), -(math.pi / 2 - elevation)))
     turn = quat_to_mat(quat_axis_angle((0, 0, 1), yaw))
     twist = quat_to_mat(quat_axis_angle((0, 0, 1), roll))
