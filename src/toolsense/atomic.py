@@ -24,6 +24,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     temporary = Path(tmp)
     try:
         yield temporary
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it owner-only; give it a normal file's mode
         os.replace(temporary, final)
     finally:
         temporary.unlink(missing_ok=True)
