@@ -119,7 +119,7 @@ class ClosedLoop:
     def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
         self.check_world(kitchen)
         config = kitchen.config
-        first = kitchen.reset(seed)
+        kitchen.reset(seed)
         stirring: list[Observation] = []
         for t in range(config.stir_steps):
             stirring.append(kitchen.step(kitchen.stir_action(t)))
@@ -161,7 +161,7 @@ class ClosedLoop:
         nearest = self.model.latent_codes[result.nearest_training]
         arrays: dict[str, np.ndarray] = {}
         if keep_arrays:
-            arrays = {"image": np.stack([o.image for o in [first, *stirring]][1:] + images),
+            arrays = {"image": np.stack([o.image for o in stirring] + images),
                       **{key: np.concatenate([np.stack([getattr(o, key) for o in stirring]), np.stack(v)])
                          for key, v in traces.items()},
                       "search_loss": np.asarray(result.loss_curve)}

@@ -16,28 +16,45 @@ SENSOR_PANELS = (
 )
 
 
-def plot_sensors(traces: dict[str, np.ndarray], path: str | Path, title: str = "", control_hz: float = 10.0,
-                 phase_boundary: int | None = None) -> Path:
-    """One panel per modality over time; the boundary between stirring and motion marked."""
+def _sensor_figure(traces: dict[str, np.ndarray], figsize: tuple[float, float], dpi: float, control_hz: float,
+                   phase_boundary: int | None, title: str, compact: bool):
+    """One panel per modality over time, the stirring/motion boundary dashed; (figure, axes, end time).
+
+    ``compact`` is the small-print variant drawn beside the camera in episode videos.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     panels = [(key, label) for key, label in SENSOR_PANELS if key in traces]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.0 * len(panels)), sharex=True)
+    fig, axes = plt.subplots(len(panels), 1, figsize=figsize, dpi=dpi, sharex=True)
     axes = np.atleast_1d(axes)
+    duration = (len(next(iter(traces.values()))) - 1) / control_hz
+    small = 1 if compact else 0
     for axis, (key, label) in zip(axes, panels):
         values = np.asarray(traces[key])
-        time = np.arange(len(values)) / control_hz
-        axis.plot(time, values, linewidth=0.9)
-        axis.set_ylabel(label, fontsize=8)
+        axis.plot(np.arange(len(values)) / control_hz, values, linewidth=0.7 if compact else 0.9)
+        axis.set_ylabel(label.split(" (")[0] if compact else label, fontsize=8 - small)
+        if compact:
+            axis.tick_params(labelsize=6)
+            axis.set_xlim(0, duration)
         if phase_boundary is not None:
-            axis.axvline(phase_boundary / control_hz, color="k", linestyle="--", linewidth=0.8)
-    axes[-1].set_xlabel("time (s)")
+            axis.axvline(phase_boundary / control_hz, color="k", linestyle="--", linewidth=0.6 if compact else 0.8)
+    axes[-1].set_xlabel("time (s)", fontsize=7 if compact else None)
     if title:
-        axes[0].set_title(title)
-    fig.tight_layout()
+        axes[0].set_title(title, fontsize=8 if compact else None)
+    fig.tight_layout(pad=0.4 if compact else 1.08)
+    return fig, axes, duration
+
+
+def plot_sensors(traces: dict[str, np.ndarray], path: str | Path, title: str = "", control_hz: float = 10.0,
+                 phase_boundary: int | None = None) -> Path:
+    """One panel per modality over time; the boundary between stirring and motion marked."""
+    import matplotlib.pyplot as plt
+
+    panels = sum(key in traces for key, _ in SENSOR_PANELS)
+    fig, _, _ = _sensor_figure(traces, (8, 2.0 * panels), 100, control_hz, phase_boundary, title, compact=False)
     final = Path(path)
     with atomic_path(final) as tmp:
         fig.savefig(tmp, dpi=110, format=final.suffix.lstrip(".") or "png")
@@ -67,29 +84,11 @@ def write_video(frames: np.ndarray, path: str | Path, fps: float = 10.0, scale: 
 def _traces_canvas(traces: dict[str, np.ndarray], height: int, width: int, control_hz: float,
                    phase_boundary: int | None, title: str) -> tuple[np.ndarray, tuple[float, float]]:
     """The sensor panels rendered once as an RGB array, and the pixel columns of t=0 and t=end."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [(key, label) for key, label in SENSOR_PANELS if key in traces]
     dpi = 100
-    fig, axes = plt.subplots(len(panels), 1, figsize=(width / dpi, height / dpi), dpi=dpi, sharex=True)
-    axes = np.atleast_1d(axes)
-    steps = len(next(iter(traces.values())))
-    duration = (steps - 1) / control_hz
-    for axis, (key, label) in zip(axes, panels):
-        values = np.asarray(traces[key])
-        axis.plot(np.arange(len(values)) / control_hz, values, linewidth=0.7)
-        axis.set_ylabel(label.split(" (")[0], fontsize=7)
-        axis.tick_params(labelsize=6)
-        axis.set_xlim(0, duration)
-        if phase_boundary is not None:
-            axis.axvline(phase_boundary / control_hz, color="k", linestyle="--", linewidth=0.6)
-    axes[-1].set_xlabel("time (s)", fontsize=7)
-    if title:
-        axes[0].set_title(title, fontsize=8)
-    fig.tight_layout(pad=0.4)
+    fig, axes, duration = _sensor_figure(traces, (width / dpi, height / dpi), dpi, control_hz, phase_boundary,
+                                         title, compact=True)
     fig.canvas.draw()
     canvas = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     left = axes[0].transData.transform((0, 0))[0]

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..world.judge import JudgeSettings, StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen
-from .episodes import LOWDIM, Episode, EpisodeMeta
+from .episodes import MODALITIES, Episode, EpisodeMeta
 
 MotionPlanner = Callable[[Kitchen], tuple[np.ndarray, dict[str, Any]]]
 
@@ -36,19 +36,18 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
     config = kitchen.config
     kitchen.reset(seed)
     state_reset = full_state(kitchen)
-    rows: dict[str, list[np.ndarray]] = {key: [] for key in ("image", *LOWDIM)}
+    rows: dict[str, list[np.ndarray]] = {key: [] for key in MODALITIES}
     commands: list[np.ndarray] = []
     qpos: list[np.ndarray] = []
 
-    def keep(action: np.ndarray, observation) -> None:
+    def keep(observation) -> None:
         for key, value in observation.as_dict().items():
             rows[key].append(value)
         commands.append(kitchen.command)
         qpos.append(kitchen.data.qpos.astype(np.float32))
 
     for t in range(config.stir_steps):
-        action = kitchen.stir_action(t)
-        keep(action, kitchen.step(action))
+        keep(kitchen.step(kitchen.stir_action(t)))
     kitchen.remove_spatula()
     state_motion = full_state(kitchen)
     command_motion = kitchen.command
@@ -58,7 +57,7 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
         raise ValueError(f"motion planner returned actions of shape {actions.shape}, expected ({config.motion_steps}, 8)")
     monitor = TrialMonitor(kitchen, judge)
     for action in actions:
-        keep(action, kitchen.step(action))
+        keep(kitchen.step(action))
         monitor.observe()
     record = monitor.verdict()
     ingredient = kitchen.ingredient

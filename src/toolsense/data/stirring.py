@@ -7,8 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..world.kitchen import Kitchen
-
-MODALITIES = ("image", "joints", "grip", "force", "tactile")
+from .episodes import MODALITIES
 
 
 @dataclass

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from .kinematics import ArmIK, IKError, Pose
-from .scene import GRASP_IN_GRIPPER, KitchenLayout, rest_pose, tool_rotation, working_point
+from .scene import GRASP_IN_GRIPPER, LEVEL_ELEVATION, KitchenLayout, rest_pose, tool_rotation, working_point
 
 
 @dataclass(frozen=True)
@@ -96,8 +96,6 @@ def scoop(layout: KitchenLayout, tool: str, grip: float, *, start: float, end: f
     (a deep tilt for a ladle's rim to cut into grain, a small one for a turner's blade to slide
     under a block). Dragging away from the robot keeps the handle clear of the pot's near rim.
     """
-    from .scene import LEVEL_ELEVATION
-
     level = LEVEL_ELEVATION[tool]
     px, py = layout.pot_center
     y = py if y is None else y
