@@ -3,8 +3,8 @@
 Run by hand:  python benchmarks/world_speed.py [--preset quick] [--repeats 2]
 
 Each episode: reset (settle), the fixed 142-step stirring with the spatula, the unrecorded gap,
-then 292 motion steps of a scripted tool use (take the right tool off the rack, dip it into the
-pot, carry it over the bowl, tip it, bring it home, hold). Prints, per ingredient, the particle
+then 292 motion steps of the scripted demonstrator (take the right tool off the rack, scoop or
+slide it under the ingredient, carry it over the bowl, tip it out, come home). Prints, per ingredient, the particle
 or block count, wall time, the real-time factor (43.4 s of simulated time / wall time) and the
 split of step time into physics, sensors (sampling, averaging, stability checks) and rendering.
 Software rendering (llvmpipe) is pinned to one thread so the figure is for one core.
@@ -13,7 +13,6 @@ Software rendering (llvmpipe) is pinned to one thread so the figure is for one c
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import time
 
@@ -23,36 +22,12 @@ import numpy as np  # noqa: E402
 
 import toolsense  # noqa: E402,F401
 from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
-from toolsense.world.kinematics import ArmIK  # noqa: E402
-from toolsense.world.scene import LEVEL_ELEVATION  # noqa: E402
-from toolsense.world.scripted import Segment, grip_pose_for_tool, hold, pick_from_rack, plan, scoop  # noqa: E402
+from toolsense.control.demonstrator import Demonstrator  # noqa: E402
 
 CASES = (("rice", 600.0), ("milk", 600.0), ("bread", 2.0))
 
 
-def motion_actions(kitchen: Kitchen, ik: ArmIK) -> np.ndarray:
-    tool = kitchen.ingredient.best_tool
-    lay = kitchen.layout
-    grip = 25.0
-    level = LEVEL_ELEVATION[tool]
-    bowl = np.array([*lay.bowl_center, lay.table_height + 0.16])
-    segments = pick_from_rack(lay, tool, grip)
-    if tool == "ladle":
-        segments += scoop(lay, tool, grip, start=-0.05, end=0.04, depth=0.02, tilt=math.radians(30))
-    else:
-        segments += scoop(lay, tool, grip, start=-0.035, end=0.01, depth=0.003, tilt=math.radians(5))
-    over_bowl = Segment(2.5, grip_pose_for_tool(tool, bowl, level), 0.0, grip)
-    tipped = Segment(1.5, grip_pose_for_tool(tool, bowl, level - math.radians(50)), 0.0, grip)
-    home = Segment(2.5, ik.forward(kitchen.home), 0.0, grip)
-    segments += [over_bowl, tipped, hold(tipped, 1.0), over_bowl, home]
-    actions = plan(ik, kitchen.arm_angles, kitchen.command[6], kitchen.command[7], segments)
-    steps = kitchen.config.motion_steps
-    if len(actions) < steps:
-        actions = np.concatenate([actions, np.repeat(actions[-1:], steps - len(actions), axis=0)])
-    return actions[:steps]
-
-
-def episode(kitchen: Kitchen, ik: ArmIK, seed: int) -> dict[str, float]:
+def episode(kitchen: Kitchen, demonstrator: Demonstrator, seed: int) -> dict[str, float]:
     start = time.perf_counter()
     kitchen.reset(seed)
     reset_s = time.perf_counter() - start
@@ -60,7 +35,7 @@ def episode(kitchen: Kitchen, ik: ArmIK, seed: int) -> dict[str, float]:
         kitchen.step(kitchen.stir_action(t))
     kitchen.remove_spatula()
     tick = time.perf_counter()
-    actions = motion_actions(kitchen, ik)
+    actions, _ = demonstrator.plan(kitchen)
     planning_s = time.perf_counter() - tick
     for action in actions:
         kitchen.step(action)
@@ -84,8 +59,8 @@ def main() -> None:
     print(f"{'ingredient':>12} {'bodies':>6} {'wall s':>7} {'RTF':>5} | {'physics':>7} {'sensors':>7} {'render':>7} {'reset':>6} {'plan':>5} (s)")
     for name, amount in CASES:
         kitchen = Kitchen(catalogue[name], amount, config)
-        ik = ArmIK(kitchen.layout)
-        runs = [episode(kitchen, ik, seed) for seed in range(args.repeats)]
+        demonstrator = Demonstrator(np.random.default_rng(0))
+        runs = [episode(kitchen, demonstrator, seed) for seed in range(args.repeats)]
         best = max(runs, key=lambda r: r["rtf"])
         all_rtf = ", ".join(f"{r['rtf']:.2f}" for r in runs)
         print(f"{name:>12} {kitchen.count:>6} {best['wall']:7.1f} {best['rtf']:5.2f} | {best['physics']:7.1f} "

@@ -7,7 +7,7 @@ import numpy as np
 from toolsense.world import Kitchen
 from toolsense.world.judge import TrialMonitor
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import LEVEL_ELEVATION
+from toolsense.world.scene import LEVEL_TILT
 from toolsense.world.scripted import Segment, grip_pose_for_tool, pick_from_rack, plan
 
 from world_helpers import positions_in_ladle_cup
@@ -49,8 +49,8 @@ def test_right_tool_through_all_four_stages(catalogue, tiny):
     """Staged: the ladle dips into the pot, is loaded there, leaves it, and the load is set in the bowl."""
     kitchen, ik, monitor = _after_gap(catalogue, tiny, "rice", 300)
     lay = kitchen.layout
-    level = LEVEL_ELEVATION["ladle"]
-    in_pot = np.array([*lay.pot_center, lay.pot_bottom_z + 0.045])
+    level = LEVEL_TILT["ladle"]
+    in_pot = np.array([lay.pot_center[0], lay.pot_center[1] + 0.04, lay.pot_bottom_z + 0.05])  # where a scoop ends
     above = in_pot + np.array([0.0, 0.0, 0.15])
     segments = pick_from_rack(lay, "ladle", 30.0) + [
         Segment(2.0, grip_pose_for_tool("ladle", above, level), 0.0, 30.0),

@@ -10,7 +10,9 @@ import pytest
 from toolsense.data.stirring import record_stirring
 from toolsense.world import Kitchen, WorldUnstableError
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import GRASP_IN_GRIPPER, TURNER_BLADE, turner_blade_axes, turner_blade_centre
+from toolsense.world.scene import LADLE_CUP_RADIUS, LEVEL_TILT, TURNER_BLADE, turner_blade_axes, turner_blade_centre
+from toolsense.world.kinematics import Pose
+from toolsense.world.scripted import Segment, ladle_scoop, pick_from_rack, plan
 
 from world_helpers import HEAVY_SHOT, pick_up_and_carry, positions_in_ladle_cup, run_hold
 
@@ -23,7 +25,8 @@ def _stir_force(record) -> float:
 
 
 def _touch_variation(record) -> float:
-    return float(record.arrays["tactile"][12:50].std(axis=0).mean())
+    """How much the total pressure on the four touch points varies while the load pushes back."""
+    return float(record.arrays["tactile"][12:50].sum(axis=1).std())
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +68,8 @@ def test_heavy_and_light_ingredients_feel_different(catalogue, stir_world):
     force_ratio = _stir_force(heavy) / _stir_force(light)
     touch_ratio = _touch_variation(heavy) / _touch_variation(light)
     print(f"force ratio {force_ratio:.2f}, touch ratio {touch_ratio:.2f}")
-    assert force_ratio > 2.0  # measured 3.5 at the tiny preset
-    assert touch_ratio > 2.0  # measured 3.2
+    assert force_ratio > 2.0  # measured 3.0 at the tiny preset (seed 0)
+    assert touch_ratio > 2.0  # measured 3.0 (seed 1: 4.1)
 
 
 def test_colour_alone_changes_the_image(catalogue, tiny):
@@ -99,16 +102,16 @@ def _grip_twist_deg(kitchen: Kitchen, tool: str) -> float:
     site = kitchen.model.site("grip_point").id
     grip_rotation = kitchen.data.site_xmat[site].reshape(3, 3)
     _, tool_rotation = kitchen.tool_pose(tool)
-    relative = grip_rotation.T @ tool_rotation @ GRASP_IN_GRIPPER[tool].T
+    relative = grip_rotation.T @ tool_rotation  # the tool frame is the grip frame while held
     return float(np.degrees(np.arccos(np.clip((np.trace(relative) - 1) / 2, -1, 1))))
 
 
-@pytest.mark.parametrize("grip, holds", [(15.0, False), (40.0, True)])
+@pytest.mark.parametrize("grip, holds", [(10.0, False), (40.0, True)])
 def test_a_weak_grip_slips_under_a_heavy_load_that_a_firm_grip_holds(tiny, grip, holds):
     """A ladle taken off the rack by friction alone, then 120 g of steel shot put into its cup.
 
-    Measured (twist of the ladle in the hand, empty -> loaded, after 2 s): 5 N drops even the
-    empty ladle; 10 N: 21 -> 42 deg; 15 N: 5 -> 19 deg; 20 N: 2.5 -> 3 deg; 40 N: 3 -> 3 deg.
+    Measured (twist of the ladle in the hand, empty -> loaded, after 2 s): 7 N: 0.6 -> 38 deg;
+    10 N: 0.5 -> 34 deg and out of the fingers; 15, 20 and 40 N: 0.5 -> 0.8 deg.
     """
     config = tiny.replace(render=False, stir_steps=2, particle_radius_scale=1.0)
     kitchen = Kitchen(HEAVY_SHOT, 40, config)
@@ -145,9 +148,13 @@ def test_a_slotted_turner_cannot_carry_grains_but_carries_a_block(catalogue, tin
         centre = turner_blade_centre()
         count = min(kitchen.count, 12)
         spots = np.linspace(-0.3, 0.3, 4)
-        local = [centre + normal * 0.03 + along * (TURNER_BLADE[0] * spots[i % 4]) +
-                 np.array([0.0, TURNER_BLADE[1] * spots[(i // 4) % 4], 0.0]) + normal * 0.025 * (i // 16)
-                 for i in range(count)]
+        if kitchen.ingredient.kind.is_particles:  # a lattice of grains over the whole blade
+            local = [centre + normal * 0.03 + along * (TURNER_BLADE[0] * spots[i % 4]) +
+                     np.array([TURNER_BLADE[1] * spots[(i // 4) % 4], 0.0, 0.0]) + normal * 0.025 * (i // 16)
+                     for i in range(count)]
+        else:  # the block laid on the blade, its near side clear of the handle (the blade is shorter)
+            clear = kitchen.ingredient.block_size[1] / 2 - TURNER_BLADE[0] / 2 + 0.012
+            local = [centre + along * clear + normal * (kitchen.ingredient.block_size[2] / 2 + 0.004)]
         positions = kitchen.ingredient_positions()
         positions[:count] = origin + np.array(local) @ rotation.T
         kitchen.set_ingredient_positions(positions)
@@ -157,3 +164,27 @@ def test_a_slotted_turner_cannot_carry_grains_but_carries_a_block(catalogue, tin
         carried[name] = truth.location_counts["turner"] / count
     assert carried["rice"] == 0.0
     assert carried["bread"] == 1.0
+
+
+def test_a_ladle_scoop_cannot_lift_a_block_larger_than_its_cup(catalogue, tiny):
+    """The ladle's full scoop (the one that lifts grains) run on plain bread, 8 x 5.5 cm: the
+    block is longer than the cup is wide (7 cm); it never rides in the cup and stays in the pot."""
+    block = catalogue["plain bread"]
+    assert max(block.block_size[:2]) > 2 * LADLE_CUP_RADIUS
+    kitchen = Kitchen(block, 1, tiny.replace(render=False, stir_steps=2))
+    kitchen.reset(seed=0)
+    kitchen.step(kitchen.stir_action(0))
+    kitchen.remove_spatula()
+    lay = kitchen.layout
+    ik = ArmIK(lay)
+    segments = pick_from_rack(lay, "ladle", 35.0) + ladle_scoop(lay, 35.0, lay.pot_center[0], LEVEL_TILT["ladle"])
+    turned = segments[-1].pose
+    segments.append(Segment(1.8, Pose(turned.position + np.array([0.0, 0.0, 0.12]), turned.rotation), 0.0, 35.0))
+    held, highest = 0, 0.0
+    for action in plan(ik, kitchen.arm_angles, kitchen.command[6], kitchen.command[7], segments):
+        kitchen.step(action)
+        held += kitchen.held_tool() == "ladle"
+        highest = max(highest, float(kitchen.ingredient_positions()[0, 2]) - lay.pot_bottom_z)
+    assert held > 80  # the ladle was in hand through the sweep (the block may wrench it out as it turns)
+    assert highest < 0.5 * lay.pot_height  # never lifted toward the rim
+    assert kitchen.ground_truth().location_counts["pot"] == 1

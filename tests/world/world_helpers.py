@@ -9,7 +9,7 @@ import numpy as np
 from toolsense.world import Kitchen
 from toolsense.world.ingredients import parse_catalogue
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import LEVEL_ELEVATION, LADLE_CUP_RADIUS, ladle_cup_frame
+from toolsense.world.scene import LEVEL_TILT, LADLE_CUP_RADIUS, ladle_cup_frame
 from toolsense.world.scripted import Segment, grip_pose_for_tool, hold, pick_from_rack, plan
 
 HEAVY_SHOT = parse_catalogue('''
@@ -28,7 +28,7 @@ def carry_pose(kitchen: Kitchen, tool: str, height: float = 0.2) -> Segment:
     """Hold ``tool`` level, its working point ``height`` above the pot's centre."""
     lay = kitchen.layout
     point = np.array([*lay.pot_center, lay.pot_bottom_z + height])
-    return Segment(2.0, grip_pose_for_tool(tool, point, LEVEL_ELEVATION[tool]), 0.0, kitchen.command[7])
+    return Segment(2.0, grip_pose_for_tool(tool, point, LEVEL_TILT[tool]), 0.0, kitchen.command[7])
 
 
 def pick_up_and_carry(kitchen: Kitchen, ik: ArmIK, tool: str, grip: float) -> Segment:

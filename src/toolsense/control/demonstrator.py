@@ -9,21 +9,22 @@ Choices, all derived from the ingredient's properties and state, with seeded nat
 
 - **tool**: ladle for granular and liquid, turner for blocks;
 - **grip strength**: as light as holds the expected load, harder for heavier or higher-friction
-  loads (the load's weight sets the moment the fingers' friction must resist; friction adds the
-  drag of pushing through the ingredient);
-- **tilt**: deep for a ladle (its rim must cut below the surface of the bed), small for a turner
-  (its thin blade slides under a block along the pot bottom);
-- **approach**: the ladle sweeps toward the pot's far wall, where the pushed grains pile up and
-  spill over its rim; the turner lines up behind the block it targets (position and yaw from
-  ground truth) and pushes it against the far wall so the blade slides under it.
+  loads (the load's weight sets the moment the fingers must resist; friction adds the drag of
+  pushing through the ingredient);
+- **tilt**: deep for a ladle (its cup sweeps through the bed facing forward, tipped far from
+  level, then turns up), small for a turner (its blade slides along the bottom under a block);
+- **approach**: the ladle sweeps across the pot along +y at a jittered x; the turner lines up with
+  the block it targets (position and yaw from ground truth) and slides toward the nearest wall,
+  which stops the block so the blade gets under it.
 
 Variants (by name) that must fail, to show the properties matter: ``wrong_tool`` (the other
 tool), ``weak_grip`` (a grip fit for the lightest load only), ``wrong_tilt`` (the tool carried
-tipped the wrong way, so the load slides off between pot and bowl).
+tipped far from level, so the load slides off between pot and bowl).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
@@ -31,22 +32,22 @@ from typing import Any, Callable
 import numpy as np
 
 from ..world.ingredients import Kind
-from ..world.kinematics import ArmIK
+from ..world.kinematics import ArmIK, IKError, Pose
 from ..world.kitchen import Kitchen
-from ..world.geometry import quat_to_mat
-from ..world.scene import LEVEL_ELEVATION, tool_rotation, working_point
-from ..world.scripted import Segment, grip_pose_for_tool, hold, pick_from_rack, plan
+from ..world.scene import LEVEL_TILT, TURNER_BLADE
+from ..world.scripted import (Segment, ScoopSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
+                              pose_with_lowest_at, turn_in_place)
 
 VARIANTS = ("correct", "wrong_tool", "weak_grip", "wrong_tilt")
 
-# Grip: the ladle held at 20 N keeps 120 g in its cup within 3 deg, 15 N lets it twist
-# (tests/world/test_physics.py); the turner behaves alike. So the firmest needed is about 20 N
-# plus a margin that grows with the load, capped by the gripper's 40 N.
+# Grip: see tests/world/test_physics.py for what holds a loaded ladle; the firmest needed is about
+# 20 N plus a margin that grows with the load, capped by the gripper's 40 N.
 GRIP_BASE = 18.0  # N, the empty tool with a margin
 GRIP_PER_KG = 120.0  # N per kg of expected load
 GRIP_PER_FRICTION = 6.0  # N per unit of the ingredient's friction (drag while scooping/pushing)
 WEAK_GRIP = 7.0  # N: swings even a light load, drops a heavy one
-LADLE_CAPACITY_ML = 120.0  # the cup's volume (radius 3.5 cm, depth 3.2 cm, flared walls)
+LADLE_CAPACITY_ML = 150.0  # the cup's volume (radius 3.5 cm, depth 4.5 cm, flared walls), rounded down
+CARRY_HEIGHT = 0.16  # working point above the pot bottom / bowl while carrying (m)
 
 
 @dataclass(frozen=True)
@@ -57,14 +58,15 @@ class DemoChoices:
     tool: str
     grip: float  # N
     expected_load_g: float
-    dig_tilt_deg: float  # forward tip of the working end while picking up (ladle: deep, turner: small)
-    carry_tilt_deg: float  # forward tip while carrying (negative: tipped back toward the robot)
-    carry_roll_deg: float  # sideways tip (wrist roll) while carrying: 0 unless the tilt is wrong
-    pour_roll_deg: float  # wrist roll that tips the load out over the bowl
-    approach_y: float  # m, world y of the sweep through the pot
-    start_x: float  # m, working point x offsets from the pot centre: start and end of the sweep
-    end_x: float
-    yaw_deg: float  # tool yaw during the sweep (turner: lined up with the block)
+    dig_tilt_deg: float  # tip from level while picking up (ladle: deep, its cup facing forward; turner: small)
+    carry_tilt_deg: float  # tilt from level while carrying (large only for the wrong tilt)
+    pour_tilt_deg: float  # tool tilt that tips the load out over the bowl
+    pour_yaw_deg: float  # tool yaw while pouring (turned toward the robot: the right arm reaches further)
+    approach_x: float  # m, world x of the ladle's sweep or the turner's slide start
+    approach_y: float  # m, world y of the same
+    end_x: float  # m, world x and y where the sweep or slide ends
+    end_y: float
+    yaw_deg: float  # tool yaw while picking up (turner: slides along its blade toward a wall)
     target_body: int | None  # the block aimed at (turner), else None
     speed: float  # duration multiplier (natural variation of tempo)
 
@@ -92,14 +94,60 @@ def _yaw_of(quat: np.ndarray) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def block_slide(kitchen: Kitchen, rng: np.random.Generator) -> tuple[int, np.ndarray, np.ndarray, float]:
+    """(block, start, end, yaw) of the turner's slide: blade-centre positions (x, y) and tool yaw.
+
+    The blade slides along its own length (the grasp resists that push with the pads' normals),
+    so the slide's direction is the tool's yaw, -120 to 180 deg (the wrist's reach). For
+    each block on the bottom and each candidate direction, the blade should start with its tip
+    6 mm short of the block's near edge and its heel clear of the pot's wall; the choice is the
+    one where that leaves the tip furthest from landing on the block. The slide ends with the
+    tip at the far wall, which stops the block so the blade gets under it.
+    """
+    lay = kitchen.layout
+    centre = np.array(lay.pot_center)
+    positions = kitchen.ingredient_positions()
+    on_bottom = np.flatnonzero(positions[:, 2] < positions[:, 2].min() + 0.01)
+    length, width = TURNER_BLADE
+    sx, sy, _ = kitchen.ingredient.block_size
+    best: tuple[float, int, float, float, float, np.ndarray] | None = None
+    for body_index in on_bottom:
+        offset = positions[body_index, :2] - centre
+        block_yaw = _yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{body_index}").id])
+        long_axis = np.array([math.cos(block_yaw), math.sin(block_yaw)])
+        short_axis = np.array([-long_axis[1], long_axis[0]])
+        for yaw in np.radians(np.arange(-120.0, 181.0, 15.0)):
+            direction = np.array([-math.sin(yaw), math.cos(yaw)])
+            half_extent = 0.5 * (sx * abs(long_axis @ direction) + sy * abs(short_axis @ direction))
+            along = float(offset @ direction)
+            side = abs(float(offset @ np.array([direction[1], -direction[0]]))) + width / 2
+            if side >= lay.pot_radius - 0.01:
+                continue
+            reach = math.sqrt((lay.pot_radius - 0.006) ** 2 - side ** 2)  # heel and tip stay this close to the centre line
+            wanted_heel = along - half_extent - 0.006 - length
+            heel = max(wanted_heel, -reach)
+            score = (heel - wanted_heel) + 0.002 * abs(yaw)  # tip landing on the block, then the turn
+            if best is None or score < best[0]:
+                best = (score, int(body_index), yaw, heel, reach - 0.004, offset - along * direction)
+    assert best is not None, "no block lies on the pot's bottom"
+    _, target, yaw, heel, tip_end, perpendicular = best
+    yaw += math.radians(rng.uniform(-3.0, 3.0))
+    direction = np.array([-math.sin(yaw), math.cos(yaw)])
+    start = centre + perpendicular + direction * (heel + length / 2 + rng.uniform(0.0, 0.003))
+    end = centre + perpendicular + direction * (tip_end - length / 2)
+    return target, start, end, yaw
+
+
 class Demonstrator:
     """Plans the motion part for one trial. ``rng`` gives the natural variation between trials."""
 
-    def __init__(self, rng: np.random.Generator, variant: str = "correct") -> None:
+    def __init__(self, rng: np.random.Generator, variant: str = "correct",
+                 scoop: ScoopSettings = ScoopSettings()) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"unknown demonstrator variant {variant!r}; known: {', '.join(VARIANTS)}")
         self.rng = rng
         self.variant = variant
+        self.scoop = scoop
         self._ik: dict[Any, ArmIK] = {}
 
     def ik(self, kitchen: Kitchen) -> ArmIK:
@@ -120,115 +168,107 @@ class Demonstrator:
             grip = WEAK_GRIP + 0.5 * jitter
         grip = float(np.clip(grip, 1.0, kitchen.config.max_grip_force))
         px, py = kitchen.layout.pot_center
-        target = None
-        yaw = 0.0
-        if kitchen.ingredient.kind is Kind.BLOCK:
-            positions = kitchen.ingredient_positions()
-            # the block nearest the pot's centre line: the turner reaches it without the wall in the way
-            target = int(np.argmin(np.abs(positions[:, 1] - py) + 0.3 * np.abs(positions[:, 0] - px)))
-            body = kitchen.model.body(f"ingredient_{target}").id
-            block_yaw = _yaw_of(kitchen.data.xquat[body])
-            yaw = float(np.clip(0.5 * block_yaw, -0.25, 0.25))  # partly lined up with the block's edge
-            approach_y = float(positions[target, 1]) + rng.uniform(-0.005, 0.005)
-            approach_y = float(np.clip(approach_y, py - 0.04, py + 0.04))
-            # start with the blade's tip clear of the block's near edge (its half diagonal), so the
-            # blade comes down on the bare bottom, not on the block (that twists the turner in the hand)
-            half_diag = 0.5 * math.hypot(*kitchen.ingredient.block_size[:2])
-            start_x = float(positions[target, 0] - px) - half_diag - 0.045 + rng.uniform(-0.004, 0.004)
-            start_x = max(start_x, -kitchen.layout.pot_radius + 0.045)
-            end_x = 0.035 + rng.uniform(-0.004, 0.004)
+        target, yaw = None, 0.0
+        if tool == "turner" and kitchen.ingredient.kind is Kind.BLOCK:
+            target, start, end, yaw = block_slide(kitchen, rng)
+        elif tool == "turner":  # the wrong tool for grains: slide it across the pot all the same
+            start, end = np.array([px, py - 0.04]), np.array([px, py + 0.045])
         else:
-            approach_y = py + rng.uniform(-0.012, 0.012)
-            start_x = -0.045 + rng.uniform(-0.005, 0.005)
-            end_x = 0.05 + rng.uniform(-0.004, 0.004)
+            x = px + rng.uniform(-0.008, 0.008)
+            start = np.array([x, py + self.scoop.start + rng.uniform(-0.004, 0.004)])
+            end = np.array([x, py + self.scoop.end + rng.uniform(-0.004, 0.004)])
         if tool == "ladle":
-            dig = 16.0 + rng.uniform(-2.0, 2.0)  # handle at <= 58 deg: beyond ~60 deg the arm cannot reach
-            carry = -12.0 + rng.uniform(-2.0, 2.0)
+            dig = math.degrees(self.scoop.dig_tilt - LEVEL_TILT["ladle"]) + rng.uniform(-2.0, 2.0)
+            pour = -40.0 + rng.uniform(-4.0, 4.0)  # the opening faces 20 deg below horizontal
         else:
-            dig = 4.0 + rng.uniform(-1.0, 1.0)
-            carry = -5.0 + rng.uniform(-1.0, 1.0)
-        carry_roll = 0.0
+            dig = -6.0 + rng.uniform(-1.0, 1.0)  # the blade's tip a little down, onto the bottom
+            pour = math.degrees(LEVEL_TILT["turner"]) - 52.0 + rng.uniform(-3.0, 3.0)  # blade 52 deg tip down
+        pour_yaw = 30.0 + rng.uniform(-3.0, 3.0)
+        carry = rng.uniform(-2.0, 2.0)
         if self.variant == "wrong_tilt":
-            # tipped sideways (a wrist roll: tipping forward that far is out of the arm's reach)
-            # while lifting and carrying: the load slides off between pot and bowl
-            carry_roll = (70.0 if tool == "ladle" else 45.0) + rng.uniform(-4.0, 4.0)
-        pour = 110.0 + rng.uniform(-8.0, 8.0)  # roll toward the robot's left, where the bowl's middle is
+            # tipped far toward +y while lifting and carrying: the load slides off between pot and bowl
+            carry = -(60.0 if tool == "ladle" else 45.0) + rng.uniform(-4.0, 4.0)
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
-                           round(carry, 2), round(carry_roll, 2), round(pour, 2), round(approach_y, 4), round(start_x, 4), round(end_x, 4),
-                           round(math.degrees(yaw), 2), target, round(float(rng.uniform(0.93, 1.07)), 3))
+                           round(carry, 2), round(pour, 2), round(pour_yaw, 2), round(float(start[0]), 4), round(float(start[1]), 4),
+                           round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2), target,
+                           round(float(rng.uniform(0.93, 1.07)), 3))
 
     # --- motion -----------------------------------------------------------------------------
 
     def segments(self, kitchen: Kitchen, c: DemoChoices) -> list[Segment]:
         lay = kitchen.layout
         tool, g, s = c.tool, c.grip, c.speed
-        level = LEVEL_ELEVATION[tool]
-        px, py = lay.pot_center
+        level = LEVEL_TILT[tool]
         bottom = lay.pot_bottom_z
+        rim = bottom + lay.pot_height
         yaw = math.radians(c.yaw_deg)
-        dig_e = level + math.radians(c.dig_tilt_deg)
-        carry_e = level + math.radians(c.carry_tilt_deg)
-        carry_roll = math.radians(c.carry_roll_deg)
+        dig = level + math.radians(c.dig_tilt_deg)
+        carry = level + math.radians(c.carry_tilt_deg)
 
-        def at(x: float, y: float, z_low: float, elevation: float, yaw_: float = 0.0, roll: float = 0.0) -> np.ndarray:
-            """Working-point position that puts the tool's lowest point at height ``z_low``."""
-            return np.array([x, y, z_low - lowest_below_working_point(kitchen, tool, elevation, yaw_, roll)])
+        def low(duration: float, x: float, y: float, z_lowest: float, tilt: float, yaw_: float = 0.0) -> Segment:
+            return Segment(duration * s, pose_with_lowest_at(tool, x, y, z_lowest, tilt, yaw_), 0.0, g)
 
-        def seg(duration: float, point: np.ndarray, elevation: float, yaw_: float = 0.0, roll: float = 0.0) -> Segment:
-            return Segment(duration * s, grip_pose_for_tool(tool, point, elevation, yaw_, roll), 0.0, g)
+        def wp(duration: float, x: float, y: float, z: float, tilt: float, yaw_: float = 0.0) -> Segment:
+            return Segment(duration * s, grip_pose_for_tool(tool, np.array([x, y, z]), tilt, yaw_), 0.0, g)
 
-        clearance = 0.003 if tool == "ladle" else 0.0015
-        x0, x1, y = px + c.start_x, px + c.end_x, c.approach_y
-        out = pick_from_rack(lay, tool, g)
-        out += [
-            seg(2.6, at(x0, y, bottom + 0.09, dig_e, yaw), dig_e, yaw),  # over the pot, tipped for the dig
-            seg(1.6, at(x0, y, bottom + clearance, dig_e, yaw), dig_e, yaw),  # down to the bottom
-            seg(3.0, at(x1, y, bottom + clearance, dig_e, yaw), dig_e, yaw),  # sweep to the far wall
-            seg(1.6, at(x1 - 0.01, y, bottom + 0.03, carry_e), carry_e),  # tip back against the wall
-            seg(1.6, at(x1 - 0.01, y, bottom + 0.12, carry_e, 0.0, carry_roll), carry_e, 0.0, carry_roll),  # lift
-        ]
+        out = pick_from_rack(lay, tool, g, speed=s)
+        if tool == "ladle":
+            scoop = dataclasses.replace(self.scoop, dig_tilt=dig, start=c.approach_y - lay.pot_center[1],
+                                        end=c.end_y - lay.pot_center[1])
+            out += ladle_scoop(lay, g, c.approach_x, level, scoop, speed=s)
+            # rise straight up, but with the level cup's rim clear of the far wall
+            end_x, end_y = c.approach_x, min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
+        else:
+            press = bottom - 0.002
+            out += [
+                low(2.5, c.approach_x, c.approach_y, rim + 0.03, dig, yaw),  # over the pot, lined up
+                low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
+                low(3.0, c.end_x, c.end_y, press, dig, yaw),  # slide under the block, against the wall
+                low(1.2, c.end_x, c.end_y, bottom + 0.01, level + math.radians(6.0), yaw),  # tip up
+            ]
+            end_x, end_y = c.end_x, c.end_y
+        lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])
+        out.append(wp(1.8, *lifted, carry, yaw if tool == "turner" else 0.0))
+        if tool == "turner" and abs(yaw) > 1e-6:  # face the bowl again before carrying the load there
+            out += turn_in_place(tool, lifted, g, 1.0 * s, (carry, carry), (yaw, 0.0), steps=4)
         bx, by = lay.bowl_center
-        over_bowl = seg(3.0, at(bx, by, lay.table_height + 0.13, carry_e), carry_e)
-        if carry_roll:
-            midway = at(0.5 * (px + bx), 0.5 * (py + by), lay.table_height + 0.14, carry_e, 0.0, carry_roll)
-            out.append(seg(1.5, midway, carry_e, 0.0, carry_roll))
-        roll = math.radians(c.pour_roll_deg)
-        poured = seg(2.0, at(bx, by - 0.01, lay.table_height + 0.12, carry_e, 0.0, roll), carry_e, 0.0, roll)
-        out += [over_bowl, poured, hold(poured, 1.5), over_bowl]
-        out.append(Segment(3.0 * s, self.ik(kitchen).forward(kitchen.home), 0.0, g))
+        table = lay.table_height
+        pour_yaw = math.radians(c.pour_yaw_deg)
+        pour_tilt = math.radians(c.pour_tilt_deg)
+        over_bowl = wp(2.5, bx, by - 0.015, table + CARRY_HEIGHT, carry)
+        pour_point = np.array([bx, by - 0.015, table + CARRY_HEIGHT])
+        # tip first, then turn toward the robot as well: the arm cannot turn a level ladle there
+        upright = LEVEL_TILT["turner"] if tool == "turner" else 0.0
+        tip_out = (turn_in_place(tool, pour_point, g, 0.8 * s, (carry, upright), steps=3)
+                   + turn_in_place(tool, pour_point, g, 0.8 * s, (upright, pour_tilt), (0.0, pour_yaw), steps=3))
+        tip_back = (turn_in_place(tool, pour_point, g, 0.6 * s, (pour_tilt, upright), (pour_yaw, 0.0), steps=3)
+                    + turn_in_place(tool, pour_point, g, 0.6 * s, (upright, carry), steps=3))
+        out += [over_bowl, *tip_out, hold(tip_out[-1], 1.2 * s), *tip_back]
+        home = self.ik(kitchen).forward(kitchen.home)
+        above_home = Pose(home.position + np.array([0.0, 0.0, 0.06]), home.rotation)  # the tool clears the pot's rim
+        out += [Segment(1.5 * s, above_home, 0.0, g), Segment(1.0 * s, home, 0.0, g)]
         return out
 
-    def plan(self, kitchen: Kitchen) -> tuple[np.ndarray, DemoChoices]:
-        """(actions, choices): exactly ``config.motion_steps`` rows of 8, padded by holding still."""
-        choices = self.choose(kitchen)
-        actions = plan(self.ik(kitchen), kitchen.arm_angles, kitchen.command[6], kitchen.command[7],
-                       self.segments(kitchen, choices), kitchen.config.control_hz)
+    def plan(self, kitchen: Kitchen, attempts: int = 8) -> tuple[np.ndarray, DemoChoices]:
+        """(actions, choices): exactly ``config.motion_steps`` rows of 8, padded by holding still.
+
+        Some draws of the natural variation put a pose just out of the arm's reach (the cup
+        sweeps close to the right arm's limits); the demonstrator then draws again, as a person
+        would adjust, up to ``attempts`` times.
+        """
+        for attempt in range(attempts):
+            choices = self.choose(kitchen)
+            try:
+                actions = plan(self.ik(kitchen), kitchen.arm_angles, kitchen.command[6], kitchen.command[7],
+                               self.segments(kitchen, choices), kitchen.config.control_hz)
+                break
+            except IKError:
+                if attempt == attempts - 1:
+                    raise
         steps = kitchen.config.motion_steps
         if len(actions) < steps:
             actions = np.concatenate([actions, np.repeat(actions[-1:], steps - len(actions), axis=0)])
         return actions[:steps], choices
-
-
-def lowest_below_working_point(kitchen: Kitchen, tool: str, elevation: float, yaw: float = 0.0,
-                               roll: float = 0.0) -> float:
-    """Height of the tool's lowest point relative to its working point in that attitude (<= 0).
-
-    From the corners of the bounding boxes of the tool's geoms (less the handle): slightly
-    conservative for round parts, which only adds a millimetre or two of clearance.
-    """
-    m = kitchen.model
-    body = m.body(tool).id
-    rotation = tool_rotation(elevation, yaw, roll)
-    wp = working_point(tool)
-    lowest = 0.0
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    for geom in np.flatnonzero(m.geom_bodyid == body):
-        if m.geom(geom).name.endswith("_handle"):
-            continue
-        centre, half = m.geom_aabb[geom, :3], m.geom_aabb[geom, 3:]
-        local = m.geom_pos[geom] + (quat_to_mat(m.geom_quat[geom]) @ (centre + signs * half).T).T
-        lowest = min(lowest, float(np.min((rotation @ (local - wp).T)[2])))
-    return lowest
 
 
 def demonstrator_planner(rng: np.random.Generator, variant: str = "correct") -> Callable[[Kitchen], tuple[np.ndarray, dict]]:
@@ -242,5 +282,5 @@ def demonstrator_planner(rng: np.random.Generator, variant: str = "correct") -> 
     return planner
 
 
-__all__ = ["DemoChoices", "Demonstrator", "VARIANTS", "demonstrator_planner", "expected_load_g", "grip_for",
-           "lowest_below_working_point"]
+__all__ = ["DemoChoices", "Demonstrator", "VARIANTS", "block_slide", "demonstrator_planner", "expected_load_g",
+           "grip_for"]

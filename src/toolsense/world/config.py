@@ -34,8 +34,9 @@ class WorldConfig:
     solver: str = "PGS"
     solver_iterations: int = 20
     solver_tolerance: float = 1e-6
-    # Friction-only post-pass after the main solver: without it soft contacts let a held handle
-    # creep ~2 cm over a 14 s stir and roll in the fingers; costs ~10 % at 120 particles.
+    # Friction-only post-pass after the main solver: without it soft friction lets a held handle
+    # creep: the ladle spun 18 deg about its handle in 2 s at 40 N with a 120 g load (2 deg with
+    # it), and turned in the hand while pouring; costs ~10 % at 120 particles.
     noslip_iterations: int = 10
     # Friction-to-normal impedance ratio: high values make friction nearly hard. With 3 a ladle
     # held at 40 N rolled ~40 deg about its handle in 2 s; with 30 (and the noslip pass) it holds

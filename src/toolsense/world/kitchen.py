@@ -20,7 +20,7 @@ from .geometry import mat_to_quat
 from .ingredients import Ingredient, Kind
 from .motions import StirSettings, stir_joint_targets
 from .scene import (
-    ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, GRASP_IN_GRIPPER, HANDLE_HALF, LADLE_CUP_DEPTH,
+    ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, HANDLE_RADIUS, LADLE_CUP_DEPTH,
     LADLE_CUP_RADIUS, TOOLS, TURNER_BLADE, TURNER_BLADE_START, KitchenLayout, build_spec,
     ingredient_extent, rest_pose, ladle_cup_frame, turner_blade_axes,
 )
@@ -156,7 +156,7 @@ class Kitchen:
         return self.observe(self._sample_sensors(), render=self.config.render)
 
     def place_tool_in_hand(self, tool: str) -> None:
-        """Put ``tool`` between the fingers at the grip point, in its grasp (``GRASP_IN_GRIPPER``).
+        """Put ``tool`` between the fingers at the grip point, its frame on the grip point's.
 
         Used at reset for the spatula (the robot starts holding it) and by tests that need a tool
         already held; the fingers then close on it and only friction holds it from there on.
@@ -165,9 +165,9 @@ class Kitchen:
         mujoco.mj_forward(m, d)
         site = m.site("grip_point").id
         position = d.site_xpos[site].copy()
-        rotation = d.site_xmat[site].reshape(3, 3) @ GRASP_IN_GRIPPER[tool]
+        rotation = d.site_xmat[site].reshape(3, 3)
         self._set_free_pose(tool, position, mat_to_quat(rotation))
-        d.qpos[self._finger_qpos] = HANDLE_HALF[1] - 0.0001
+        d.qpos[self._finger_qpos] = HANDLE_RADIUS - 0.0001
         mujoco.mj_forward(m, d)
 
     @property
@@ -389,7 +389,7 @@ class Kitchen:
         rel = local - TURNER_BLADE_START
         s = rel @ along
         height = rel @ normal
-        return (s > -0.01) & (s < TURNER_BLADE[0] + 0.01) & (np.abs(rel[:, 1]) < TURNER_BLADE[1] / 2 + 0.01) & \
+        return (s > -0.01) & (s < TURNER_BLADE[0] + 0.01) & (np.abs(rel[:, 0]) < TURNER_BLADE[1] / 2 + 0.01) & \
             (height > -0.005) & (height < 2 * extent + 0.02)
 
     def ground_truth(self) -> GroundTruth:
@@ -439,15 +439,14 @@ class Kitchen:
                 d.qpos[adr + 3:adr + 7] = [1, 0, 0, 0]
         else:
             # Blocks lie side by side across the pot (along y), the group's position and each
-            # block's yaw seeded; the far half of the pot leaves a turner room to slide in.
+            # block's yaw seeded; stacked when they do not fit side by side.
             size_x, size_y, size_z = self.ingredient.block_size
-            half_diag = 0.5 * math.hypot(size_x, size_y)
-            pitch = 2.0 * half_diag + 0.006
-            centre = np.array([cx + rng.uniform(0.0, 0.02), cy + rng.uniform(-0.015, 0.015)])
+            pitch = size_y + 0.02
+            centre = np.array([cx + rng.uniform(-0.01, 0.01), cy + rng.uniform(-0.01, 0.01)])
             offsets = (np.arange(self.count) - (self.count - 1) / 2) * pitch
-            fits = np.all(np.hypot(centre[0] - cx, centre[1] + offsets - cy) + half_diag < lay.pot_radius - 0.004)
+            fits = bool(np.all(np.hypot(size_x / 2 + 0.005, np.abs(offsets) + size_y / 2 + 0.005) < lay.pot_radius - 0.004))
             for index in range(self.count):
-                yaw = rng.uniform(-0.5, 0.5)
+                yaw = rng.uniform(-0.35, 0.35)
                 level = 0 if fits else index
                 y = centre[1] + (offsets[index] if fits else 0.0)
                 pos = np.array([centre[0], y, lay.pot_bottom_z + size_z / 2 + 0.003 + level * (size_z + 0.01)])

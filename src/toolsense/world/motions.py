@@ -23,7 +23,7 @@ from .scene import SPATULA_BLADE_HALF, SPATULA_HANDLE_BELOW_GRIP, KitchenLayout
 class StirSettings:
     """Shape of the stirring motion (the paper's is fixed; so is ours, but it is a setting)."""
 
-    amplitude: float = 0.06  # half the right-left sweep (m)
+    amplitude: float = 0.03  # half the right-left sweep (m): the blade never comes within a block of the wall
     period: float = 2.4  # one right-left-right sweep (s)
     descend_seconds: float = 1.2
     rise_seconds: float = 1.2

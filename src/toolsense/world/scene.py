@@ -54,32 +54,26 @@ class KitchenLayout:
     table_half: tuple[float, float] = (0.32, 0.55)
     waist_height: float = 0.72  # shoulder about 0.45 m above the table, as at a Nextage workbench
     pot_center: tuple[float, float] = (0.47, -0.08)
-    pot_radius: float = 0.10
-    pot_height: float = 0.065
-    bowl_center: tuple[float, float] = (0.45, 0.16)
+    # A small pot (17 cm across) keeps a 300 ml bed deep enough for a ladle to scoop from.
+    pot_radius: float = 0.085
+    pot_height: float = 0.07
+    bowl_center: tuple[float, float] = (0.45, 0.11)  # the right arm cannot tip a ladle out further left
     bowl_radius: float = 0.08
     bowl_height: float = 0.05
-    # The rack: each tool rests at a fixed place in its working attitude, its working end (cup,
-    # blade) on a small platform, its handle in a notched post, rising toward the robot.
-    rack_x: float = 0.50  # x of the tools' working points at rest
-    ladle_rest_y: float = -0.31
-    turner_rest_y: float = -0.43
-    rack_platform_height: float = 0.03  # above the table
+    # The rack: each tool hangs upright at a fixed place (x, y of its grasp point), right of the pot.
+    ladle_rest: tuple[float, float] = (0.47, -0.27)
+    turner_rest: tuple[float, float] = (0.31, -0.27)
     spatula_parking: tuple[float, float, float] = (0.0, -0.65, 0.05)
     head_eye: tuple[float, float, float] = (0.09, -0.035, 0.0)  # right eye, from the head joint
     camera_target: tuple[float, float, float] = (0.48, -0.04, 0.0)  # on the table surface
     camera_fovy: float = 58.0
 
-    def rest_y(self, tool: str) -> float:
-        return {"ladle": self.ladle_rest_y, "turner": self.turner_rest_y}[tool]
+    def rest_xy(self, tool: str) -> tuple[float, float]:
+        return {"ladle": self.ladle_rest, "turner": self.turner_rest}[tool]
 
     @property
     def pot_bottom_z(self) -> float:
         return self.table_height + 0.006
-
-    @property
-    def platform_z(self) -> float:
-        return self.table_height + self.rack_platform_height
 
     @property
     def head_position(self) -> np.ndarray:
@@ -178,22 +172,57 @@ def _add_fixtures(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
 
 # --- tools -------------------------------------------------------------------------------------
 # Tool frame: origin at the grasp point on the handle, handle along +z toward its grip end.
-# Handles are round (capsules, 14 mm across): a flat box squeezed between flat pads gets corner
-# contacts whose tilted normals squirt it out of the grip.
+# All three tools are held alike: the handle upright between the fingers, which close along the
+# tool frame's y (the tool frame is the grip-point frame while held). Every working end lies off
+# the handle along +y, so the load's weight and the drag of scooping or sliding act about the
+# frame's x axis, which the pads resist with their normals over their whole height. A grasp that
+# left the load's moment to pad friction alone (handles lying across the fingers) let the tools
+# pitch out of the hand under any real load. Handles are flat strips with round edges, made of
+# two capsules side by side across the pads: a single round handle spun about its own axis in the
+# fingers under a load's small off-axis moment, and a box squeezed between flat pads gets corner
+# contacts whose tilted normals squirt it out.
 
-HANDLE_RADIUS = 0.007
-HANDLE_HALF = (HANDLE_RADIUS, HANDLE_RADIUS)
+HANDLE_RADIUS = 0.005  # half the handle's thickness between the pads
+HANDLE_SPREAD = 0.004  # the two capsules' axes lie this far either side of the handle's centre
+HANDLE_ABOVE_GRIP = 0.025  # stops short of the palm: the hand holds the tool from above
+TOOL_HANDLE_BELOW_GRIP = 0.15  # ladle and turner
 TOOL_GRIP_FRICTION = (1.0, 0.01, 0.0001)
+# The collar the tool hangs by on its rack fork, just below the fingers.
+COLLAR_BELOW_GRIP = 0.032
+COLLAR_HALF = (0.010, 0.018, 0.003)
+
+# The ladle: a deep cup whose opening is tipped LADLE_LEVEL_TILT toward +y from the handle, as on
+# a real ladle (handle near the plane of the rim), with thin steel walls: scooping relies on the
+# thin lip getting under grains the size of ours. Tilting the tool by LADLE_LEVEL_TILT levels it.
 LADLE_CUP_RADIUS = 0.035
-LADLE_CUP_DEPTH = 0.032
-LADLE_HANDLE_BELOW_GRIP = 0.17
+LADLE_CUP_DEPTH = 0.045
+LADLE_WALL = 0.0015
+LADLE_FLARE = 0.2  # walls lean out: the lowest wall becomes a ramp when the cup faces forward
 LADLE_CUP_SEGMENTS = 12
-LADLE_LIP_HEIGHT = 0.010
-LADLE_LIP_WALLS: tuple[int, ...] = ()
-TURNER_ELEVATION = math.radians(35.0)  # handle elevation at which the blade lies flat
-TURNER_BLADE = (0.08, 0.085)  # length along the blade, width across (m)
+LADLE_LEVEL_TILT = math.radians(70.0)
+
+# The slotted turner: a flat blade off the handle's lower end toward +y, flat at TURNER_LEVEL_TILT.
+TURNER_LEVEL_TILT = math.radians(10.0)
+TURNER_BLADE = (0.045, 0.06)  # length along the blade, width across (m): room to get behind a block
 TURNER_SLATS = 3
-TURNER_SLOT_WIDTH = 0.024  # wider than any grain parcel: grains and liquid fall through
+TURNER_SLOT_WIDTH = 0.022  # wider than any grain parcel: grains and liquid fall through
+TURNER_BLADE_START = np.array([0.0, 0.0, -TOOL_HANDLE_BELOW_GRIP])
+
+SPATULA_BLADE_HALF = (0.028, 0.0025, 0.035)
+SPATULA_HANDLE_BELOW_GRIP = 0.16
+
+LEVEL_TILT = {"ladle": LADLE_LEVEL_TILT, "turner": TURNER_LEVEL_TILT, "spatula": 0.0}
+ITEM_GROUP = (ITEM, FIXTURE | ITEM | ROBOT)
+
+
+def tool_rotation(tilt: float = 0.0, yaw: float = 0.0) -> np.ndarray:
+    """World rotation of a held tool (and of the gripper holding it).
+
+    ``tilt`` turns the tool about the world x axis (positive swings its working end toward +y and
+    its handle's top toward -y); ``yaw`` then turns the whole tool about the vertical. Tilt 0 is
+    the handle upright with the hand straight down, as while stirring.
+    """
+    return quat_to_mat(quat_axis_angle((0, 0, 1), yaw)) @ quat_to_mat(quat_axis_angle((1, 0, 0), tilt))
 
 
 def _tool_body(spec: mujoco.MjSpec, name: str, pos, quat=(1, 0, 0, 0)) -> mujoco.MjsBody:
@@ -203,86 +232,42 @@ def _tool_body(spec: mujoco.MjSpec, name: str, pos, quat=(1, 0, 0, 0)) -> mujoco
     return body
 
 
-HANDLE_ABOVE_GRIP = 0.04
-
-
-def _handle(body: mujoco.MjsBody, name: str, below: float, rgba, mass: float) -> None:
+def _handle(body: mujoco.MjsBody, name: str, below: float, rgba, mass: float, collar: bool = True) -> None:
     length = below + HANDLE_ABOVE_GRIP
-    _geom(body, mujoco.mjtGeom.mjGEOM_CAPSULE, (HANDLE_RADIUS, length / 2 - HANDLE_RADIUS),
-          pos=(0, 0, (HANDLE_ABOVE_GRIP - below) / 2), rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT),
-          name=f"{name}_handle", friction=TOOL_GRIP_FRICTION, mass=mass, condim=4)
-
-
-LADLE_LEVEL_ELEVATION = math.radians(40.0)  # handle elevation at which the cup is level
-
-
-def tool_rotation(elevation: float, yaw: float = 0.0, roll: float = 0.0) -> np.ndarray:
-    """World rotation of a tool whose handle rises back toward the robot at ``elevation``.
-
-    Elevation 90 deg would stand the handle upright; the tool frame's z runs along the handle
-    toward its grip end. ``yaw`` turns the whole tool about the vertical; ``roll`` turns it about
-    its own handle (a wrist roll: positive tips a ladle's opening toward the robot's left).
-    """
-    pitch = quat_to_mat(quat_axis_angle((0, 1, 0), -(math.pi / 2 - elevation)))
-    turn = quat_to_mat(quat_axis_angle((0, 0, 1), yaw))
-    twist = quat_to_mat(quat_axis_angle((0, 0, 1), roll))
-    return turn @ pitch @ twist
+    for index, side in enumerate((-1.0, 1.0)):
+        _geom(body, mujoco.mjtGeom.mjGEOM_CAPSULE, (HANDLE_RADIUS, length / 2 - HANDLE_RADIUS),
+              pos=(side * HANDLE_SPREAD, 0, (HANDLE_ABOVE_GRIP - below) / 2), rgba=rgba, group=ITEM_GROUP,
+              name=f"{name}_handle{index}", friction=TOOL_GRIP_FRICTION, mass=mass / 2, condim=4)
+    if collar:
+        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, COLLAR_HALF, pos=(0, 0, -COLLAR_BELOW_GRIP), rgba=rgba,
+              group=ITEM_GROUP, name=f"{name}_collar", mass=0.005)
 
 
 def ladle_cup_frame() -> tuple[np.ndarray, np.ndarray]:
-    """(bottom centre, opening axis) of the ladle cup in the tool frame.
-
-    The cup is set at an angle to the handle, as on a real ladle, so that it is level when the
-    handle rises at ``LADLE_LEVEL_ELEVATION``; its rim meets the handle's lower end.
-    """
-    beta = LADLE_LEVEL_ELEVATION
-    opening = np.array([math.cos(beta), 0.0, math.sin(beta)])
-    toward_handle = np.array([-math.sin(beta), 0.0, math.cos(beta)])
-    handle_end = np.array([0.0, 0.0, -LADLE_HANDLE_BELOW_GRIP])
-    bottom = handle_end - LADLE_CUP_DEPTH * opening - (LADLE_CUP_RADIUS + 0.004) * toward_handle
+    """(bottom centre, opening axis) of the ladle cup in the tool frame; the rim meets the handle's end."""
+    alpha = LADLE_LEVEL_TILT
+    opening = np.array([0.0, math.sin(alpha), math.cos(alpha)])
+    across = np.array([0.0, math.cos(alpha), -math.sin(alpha)])  # in the rim's plane, away from the handle
+    handle_end = np.array([0.0, 0.0, -TOOL_HANDLE_BELOW_GRIP])
+    bottom = handle_end + across * (LADLE_CUP_RADIUS + 0.004) - opening * LADLE_CUP_DEPTH
     return bottom, opening
 
 
-def _add_ladle(spec: mujoco.MjSpec, pos, quat) -> None:
-    body = _tool_body(spec, "ladle", pos, quat)
+def _add_ladle(spec: mujoco.MjSpec, pos) -> None:
+    body = _tool_body(spec, "ladle", pos)
     rgba = (0.75, 0.77, 0.8, 1)
-    _handle(body, "ladle", LADLE_HANDLE_BELOW_GRIP, rgba, mass=0.03)
-    bottom, opening = ladle_cup_frame()
-    cup_quat = quat_axis_angle((0, 1, 0), math.pi / 2 - LADLE_LEVEL_ELEVATION)  # z onto the opening axis
-    _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=0.003, segments=LADLE_CUP_SEGMENTS,
-                     flare=0.2, rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), mass_total=0.045,
-                     frame_quat=cup_quat, frame_pos=bottom, friction=(0.5, 0.005, 0.0001),
-                     low_walls={k % LADLE_CUP_SEGMENTS: LADLE_LIP_HEIGHT for k in LADLE_LIP_WALLS})
+    _handle(body, "ladle", TOOL_HANDLE_BELOW_GRIP, rgba, mass=0.03)
+    bottom, _ = ladle_cup_frame()
+    _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=LADLE_WALL,
+                     segments=LADLE_CUP_SEGMENTS, flare=LADLE_FLARE, rgba=rgba, group=ITEM_GROUP, mass_total=0.06,
+                     frame_quat=quat_axis_angle((1, 0, 0), -LADLE_LEVEL_TILT), frame_pos=bottom,
+                     friction=(0.5, 0.005, 0.0001))
 
 
 def turner_blade_axes() -> tuple[np.ndarray, np.ndarray]:
-    """(along-blade direction, blade normal) in the tool frame: flat at ``TURNER_ELEVATION``."""
-    beta = TURNER_ELEVATION
-    return np.array([math.sin(beta), 0.0, -math.cos(beta)]), np.array([math.cos(beta), 0.0, math.sin(beta)])
-
-
-def _add_turner(spec: mujoco.MjSpec, pos, quat) -> None:
-    body = _tool_body(spec, "turner", pos, quat)
-    rgba = (0.2, 0.2, 0.22, 1)
-    _handle(body, "turner", -TURNER_BLADE_START[2], rgba, mass=0.03)
-    along, normal = turner_blade_axes()
-    start = TURNER_BLADE_START
-    length, width = TURNER_BLADE
-    slat_width = (width - (TURNER_SLATS - 1) * TURNER_SLOT_WIDTH) / TURNER_SLATS
-    rot = np.column_stack([along, np.array([0.0, 1.0, 0.0]), normal])  # slat frame: x along, z normal
-    slat_quat = mat_to_quat(rot)
-    for k in range(TURNER_SLATS):
-        y = -width / 2 + slat_width / 2 + k * (slat_width + TURNER_SLOT_WIDTH)
-        centre = start + along * (length / 2) + np.array([0.0, y, 0.0])
-        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (length / 2, slat_width / 2, 0.0012), pos=centre, quat=slat_quat,
-              rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), name=f"turner_slat{k}", mass=0.008,
-              friction=(0.5, 0.005, 0.0001))
-    # the crossbar joining the slats to the handle
-    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=start + along * 0.006, quat=slat_quat,
-          rgba=rgba, group=(ITEM, FIXTURE | ITEM | ROBOT), name="turner_neck", mass=0.01)
-
-
-TURNER_BLADE_START = np.array([0.0, 0.0, -0.15])
+    """(along-blade direction, blade normal) in the tool frame: flat at ``TURNER_LEVEL_TILT``."""
+    tau = TURNER_LEVEL_TILT
+    return np.array([0.0, math.cos(tau), -math.sin(tau)]), np.array([0.0, math.sin(tau), math.cos(tau)])
 
 
 def turner_blade_centre() -> np.ndarray:
@@ -290,31 +275,33 @@ def turner_blade_centre() -> np.ndarray:
     return TURNER_BLADE_START + along * TURNER_BLADE[0] / 2
 
 
-SPATULA_BLADE_HALF = (0.028, 0.0025, 0.035)
-SPATULA_HANDLE_BELOW_GRIP = 0.16
-SPATULA_ABOVE_GRIP = 0.025  # stops short of the palm: the hand holds it from above
+def _add_turner(spec: mujoco.MjSpec, pos) -> None:
+    body = _tool_body(spec, "turner", pos)
+    rgba = (0.2, 0.2, 0.22, 1)
+    _handle(body, "turner", TOOL_HANDLE_BELOW_GRIP, rgba, mass=0.03)
+    along, normal = turner_blade_axes()
+    length, width = TURNER_BLADE
+    slat_width = (width - (TURNER_SLATS - 1) * TURNER_SLOT_WIDTH) / TURNER_SLATS
+    across = np.array([1.0, 0.0, 0.0])
+    slat_quat = mat_to_quat(np.column_stack([along, np.cross(normal, along), normal]))  # slat x along, z normal
+    for k in range(TURNER_SLATS):
+        x = -width / 2 + slat_width / 2 + k * (slat_width + TURNER_SLOT_WIDTH)
+        centre = TURNER_BLADE_START + along * (length / 2) + across * x
+        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (length / 2, slat_width / 2, 0.0012), pos=centre, quat=slat_quat,
+              rgba=rgba, group=ITEM_GROUP, name=f"turner_slat{k}", mass=0.008, friction=(0.5, 0.005, 0.0001))
+    # the crossbar joining the slats to the handle
+    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=TURNER_BLADE_START + along * 0.006,
+          quat=slat_quat, rgba=rgba, group=ITEM_GROUP, name="turner_neck", mass=0.01)
 
 
 def _add_spatula(spec: mujoco.MjSpec, pos) -> None:
     """The wooden stirring spatula: a flat blade in the x-z plane, so moving along y pushes grain."""
     body = _tool_body(spec, "spatula", pos)
     rgba = (0.78, 0.62, 0.4, 1)
-    item = (ITEM, FIXTURE | ITEM | ROBOT)
-    _geom(body, mujoco.mjtGeom.mjGEOM_CAPSULE, (HANDLE_RADIUS, (SPATULA_HANDLE_BELOW_GRIP + SPATULA_ABOVE_GRIP) / 2 - HANDLE_RADIUS),
-          pos=(0, 0, (SPATULA_ABOVE_GRIP - SPATULA_HANDLE_BELOW_GRIP) / 2), rgba=rgba, group=item, name="spatula_handle",
-          friction=TOOL_GRIP_FRICTION, mass=0.03, condim=4)
+    _handle(body, "spatula", SPATULA_HANDLE_BELOW_GRIP, rgba, mass=0.03, collar=False)
     _geom(body, mujoco.mjtGeom.mjGEOM_BOX, SPATULA_BLADE_HALF,
-          pos=(0, 0, -SPATULA_HANDLE_BELOW_GRIP - SPATULA_BLADE_HALF[2]), rgba=rgba, group=item,
+          pos=(0, 0, -SPATULA_HANDLE_BELOW_GRIP - SPATULA_BLADE_HALF[2]), rgba=rgba, group=ITEM_GROUP,
           name="spatula_blade", mass=0.03)
-
-
-# How each tool sits in the hand: its frame expressed in the grip-point frame (columns are the
-# tool's axes). The spatula hangs straight down from the hand (handle along the gripper's z, into
-# the palm). Ladle and turner are taken from above off the rack: the handle lies across the
-# fingers along the gripper's x, its grip end toward the robot, the working end beyond.
-_OVERHAND = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
-GRASP_IN_GRIPPER = {"spatula": np.eye(3), "ladle": _OVERHAND, "turner": _OVERHAND}
-LEVEL_ELEVATION = {"ladle": LADLE_LEVEL_ELEVATION, "turner": TURNER_ELEVATION}
 
 
 def working_point(tool: str) -> np.ndarray:
@@ -327,39 +314,69 @@ def working_point(tool: str) -> np.ndarray:
     return np.array([0.0, 0.0, -SPATULA_HANDLE_BELOW_GRIP - SPATULA_BLADE_HALF[2]])
 
 
-RACK_POST_AT = 0.08  # the handle rests on its post this far from the grip point
+def working_end_outline(tool: str) -> np.ndarray:
+    """Points (N, 3) on the outside of the tool's working end, in the tool frame.
+
+    Enough to find its lowest point in any attitude (the cup's rim and bottom edge, the blade's
+    corners), so motions can put that point just above, or pressed onto, the pot's bottom.
+    """
+    if tool == "ladle":
+        bottom, opening = ladle_cup_frame()
+        rot = quat_to_mat(quat_axis_angle((1, 0, 0), -LADLE_LEVEL_TILT))
+        rim_radius = LADLE_CUP_RADIUS + LADLE_WALL + LADLE_CUP_DEPTH * math.tan(LADLE_FLARE)
+        out = []
+        for angle in np.linspace(0.0, 2 * math.pi, 36, endpoint=False):
+            radial = rot @ np.array([math.cos(angle), math.sin(angle), 0.0])
+            out.append(bottom + radial * (LADLE_CUP_RADIUS + LADLE_WALL) - opening * LADLE_WALL)
+            out.append(bottom + radial * rim_radius + opening * LADLE_CUP_DEPTH)
+        return np.array(out)
+    if tool == "turner":
+        along, normal = turner_blade_axes()
+        length, width = TURNER_BLADE
+        return np.array([TURNER_BLADE_START + along * s + np.array([x, 0.0, 0.0]) + normal * h
+                         for s in (0.0, length) for x in (-width / 2, width / 2) for h in (-0.0012, 0.0012)])
+    sx, sy, sz = SPATULA_BLADE_HALF
+    centre = working_point("spatula")
+    return np.array([centre + np.array([x, y, z]) for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)])
+
+
+def lowest_below_working_point(tool: str, tilt: float, yaw: float = 0.0) -> float:
+    """Height (<= 0) of the tool's lowest point relative to its working point in that attitude."""
+    rotation = tool_rotation(tilt, yaw)
+    return float(np.min((rotation @ (working_end_outline(tool) - working_point(tool)).T)[2]))
+
+
+# --- the rack ----------------------------------------------------------------------------------
+# Each tool hangs by its collar on a fork of two bars that runs along x, open toward the robot:
+# the hand takes the handle from above, lifts the collar off the bars, slides the tool out of the
+# fork's open end and lifts it clear. Hanging below its support, the tool rests upright (tilt 0).
+
+FORK_BAR_HALF = (0.035, 0.005, 0.004)  # long enough to keep the upright clear of the cup and blade
+FORK_GAP = HANDLE_RADIUS + 0.006  # from the handle's axis to each bar's inner face
+RACK_CLEARANCE = 0.03  # a hanging tool's lowest point above the table
 
 
 def rest_pose(layout: KitchenLayout, tool: str) -> tuple[np.ndarray, np.ndarray]:
-    """(position, rotation) of a tool's frame at its rack place: level, working end on the platform."""
-    rotation = tool_rotation(LEVEL_ELEVATION[tool])
-    if tool == "ladle":
-        lowest = LADLE_CUP_DEPTH / 2 + 0.003 + 0.0005  # working point above the cup's outer bottom
-    else:
-        lowest = 0.0012 + 0.001
-    point = np.array([layout.rack_x, layout.rest_y(tool), layout.platform_z + lowest])
-    return point - rotation @ working_point(tool), rotation
+    """(position, rotation) of a tool's frame hanging at its rack place."""
+    x, y = layout.rest_xy(tool)
+    lowest = float(np.min(working_end_outline(tool)[:, 2]))
+    return np.array([x, y, layout.table_height + RACK_CLEARANCE - lowest]), np.eye(3)
 
 
 def _add_rack_place(world: mujoco.MjsBody, layout: KitchenLayout, tool: str) -> None:
     rgba = (0.3, 0.3, 0.32, 1)
-    y = layout.rest_y(tool)
-    h = layout.rack_platform_height
-    _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (0.055, 0.055, h / 2), pos=(layout.rack_x, y, layout.table_height + h / 2),
-          rgba=rgba, name=f"rack_{tool}_platform")
-    position, rotation = rest_pose(layout, tool)
-    under = position + rotation @ np.array([0.0, 0.0, -RACK_POST_AT])
-    # the inclined handle's underside above the post's flat top, which is 2 * post_x wide
-    post_x = 0.002
-    slope = math.tan(LEVEL_ELEVATION[tool])
-    top = under[2] - HANDLE_RADIUS / math.cos(LEVEL_ELEVATION[tool]) - slope * post_x - 0.0005
+    position, _ = rest_pose(layout, tool)
+    top = position[2] - COLLAR_BELOW_GRIP - COLLAR_HALF[2] - 0.0005
+    bar_x = position[0] + FORK_BAR_HALF[0] - 0.015  # open end 1.5 cm short of the handle, toward the robot
+    for side in (-1.0, 1.0):
+        bar_y = position[1] + side * (FORK_GAP + FORK_BAR_HALF[1])
+        _geom(world, mujoco.mjtGeom.mjGEOM_BOX, FORK_BAR_HALF, pos=(bar_x, bar_y, top - FORK_BAR_HALF[2]),
+              rgba=rgba, name=f"rack_{tool}_bar{int(side > 0)}")
+    # the upright carrying the fork at its far end
+    post_x = bar_x + FORK_BAR_HALF[0] + 0.004
     post_half = (top - layout.table_height) / 2
-    _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (post_x, 0.004, post_half), pos=(under[0], y, layout.table_height + post_half),
-          rgba=rgba, name=f"rack_{tool}_post")
-    for side in (-1.0, 1.0):  # the notch that keeps the handle from rolling off the post
-        _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (0.006, 0.003, 0.006),
-              pos=(under[0], y + side * (HANDLE_RADIUS + 0.0045), top + 0.004), rgba=rgba,
-              name=f"rack_{tool}_notch{int(side > 0)}")
+    _geom(world, mujoco.mjtGeom.mjGEOM_BOX, (0.004, FORK_GAP + 2 * FORK_BAR_HALF[1], post_half),
+          pos=(post_x, position[1], layout.table_height + post_half), rgba=rgba, name=f"rack_{tool}_post")
 
 
 # --- robot -------------------------------------------------------------------------------------
@@ -548,8 +565,7 @@ def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: 
     _add_fixtures(spec, layout)
     _add_robot(spec, layout)
     for tool, add in (("ladle", _add_ladle), ("turner", _add_turner)):
-        position, rotation = rest_pose(layout, tool)
-        add(spec, position, mat_to_quat(rotation))
+        add(spec, rest_pose(layout, tool)[0])
     _add_spatula(spec, layout.spatula_parking)
     _add_ingredient(spec, ingredient, count, config)
     return spec

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from .kinematics import ArmIK, IKError, Pose
-from .scene import GRASP_IN_GRIPPER, LEVEL_ELEVATION, KitchenLayout, rest_pose, tool_rotation, working_point
+from .scene import KitchenLayout, lowest_below_working_point, rest_pose, tool_rotation, working_point
 
 
 @dataclass(frozen=True)
@@ -28,17 +28,24 @@ class Segment:
     grip: float
 
 
-def grip_pose_for_tool(tool: str, point: np.ndarray, elevation: float, yaw: float = 0.0,
-                       roll: float = 0.0) -> Pose:
+def grip_pose_for_tool(tool: str, point: np.ndarray, tilt: float, yaw: float = 0.0) -> Pose:
     """Grip-point pose that puts the held tool's working point at ``point`` (world)."""
-    tool_rot = tool_rotation(elevation, yaw, roll)
-    return Pose(np.asarray(point, float) - tool_rot @ working_point(tool), tool_rot @ GRASP_IN_GRIPPER[tool].T)
+    rotation = tool_rotation(tilt, yaw)
+    return Pose(np.asarray(point, float) - rotation @ working_point(tool), rotation)
 
 
-def rack_grasp_pose(layout: KitchenLayout, tool: str, lift: float = 0.0) -> Pose:
-    """Grip pose around a resting tool's handle, ``lift`` m above it."""
+def pose_with_lowest_at(tool: str, x: float, y: float, z_lowest: float, tilt: float, yaw: float = 0.0) -> Pose:
+    """Grip pose with the working point over (x, y) and the tool's lowest point at ``z_lowest``."""
+    point = np.array([x, y, z_lowest - lowest_below_working_point(tool, tilt, yaw)])
+    return grip_pose_for_tool(tool, point, tilt, yaw)
+
+
+def rack_grasp_pose(layout: KitchenLayout, tool: str, lift: float = 0.0, back: float = 0.0,
+                    aside: float = 0.0) -> Pose:
+    """Grip pose around a hanging tool's handle, moved ``lift`` m up, ``back`` m toward the robot
+    and ``aside`` m toward +y."""
     position, rotation = rest_pose(layout, tool)
-    return Pose(position + np.array([0.0, 0.0, lift]), rotation @ GRASP_IN_GRIPPER[tool].T)
+    return Pose(position + np.array([-back, aside, lift]), rotation)
 
 
 def _ease(s: float) -> float:
@@ -76,37 +83,72 @@ def plan(ik: ArmIK, start_q: np.ndarray, start_opening: float, start_grip: float
     return np.array(actions)
 
 
-def pick_from_rack(layout: KitchenLayout, tool: str, grip: float, approach: float = 0.08,
-                   lift: float = 0.10) -> list[Segment]:
-    """Open above the resting handle, come down onto it, close with ``grip`` N, lift it clear."""
-    return [
-        Segment(2.0, rack_grasp_pose(layout, tool, lift=approach), 0.06, 2.0),
-        Segment(1.0, rack_grasp_pose(layout, tool), 0.06, 2.0),
-        Segment(0.8, rack_grasp_pose(layout, tool), 0.0, grip),
-        Segment(1.0, rack_grasp_pose(layout, tool, lift=lift), 0.0, grip),
-    ]
+def pick_from_rack(layout: KitchenLayout, tool: str, grip: float, approach: float = 0.06,
+                   lift: float = 0.08, slide: float = 0.035, aside: float = 0.06, speed: float = 1.0) -> list[Segment]:
+    """Open above the hanging handle, come down onto it, close with ``grip`` N, lift the collar
+    off the fork, slide the tool out of the fork's open end toward the robot, lift it and move it
+    aside (toward the pot) so that nothing below the hand sweeps back over the fork."""
+    steps = [(1.5, 0.0, approach, 0.0, 0.06, 2.0), (0.8, 0.0, 0.0, 0.0, 0.06, 2.0), (0.6, 0.0, 0.0, 0.0, 0.0, grip),
+             (0.4, 0.0, 0.02, 0.0, 0.0, grip), (0.6, slide, 0.02, 0.0, 0.0, grip), (0.6, slide, lift, 0.0, 0.0, grip),
+             (0.6, slide, lift, aside, 0.0, grip)]
+    return [Segment(duration * speed, rack_grasp_pose(layout, tool, lift=up, back=back, aside=side), opening, strength)
+            for duration, back, up, side, opening, strength in steps]
 
 
-def scoop(layout: KitchenLayout, tool: str, grip: float, *, start: float, end: float, depth: float,
-          tilt: float, y: float | None = None, carry_height: float = 0.20) -> list[Segment]:
-    """Dip the held tool into the pot and drag it away from the robot, levelling it, then lift.
+@dataclass(frozen=True)
+class ScoopSettings:
+    """The ladle's scoop: sweep the cup through the bed facing forward, then turn it up and lift.
 
-    ``start``/``end`` are x offsets from the pot centre for the working point, ``depth`` its height
-    above the pot bottom while dragging, ``tilt`` (rad) how far the tool is tipped forward on entry
-    (a deep tilt for a ladle's rim to cut into grain, a small one for a turner's blade to slide
-    under a block). Dragging away from the robot keeps the handle clear of the pot's near rim.
+    Offsets (m) are from the pot's centre along +y, the direction of the sweep. A cup dipped
+    level into a bed of grains this coarse pushes them aside and comes up empty; facing forward,
+    its lowest wall is a ramp that the thin lip, pressed onto the bottom, slides under the grains.
     """
-    level = LEVEL_ELEVATION[tool]
-    px, py = layout.pot_center
-    y = py if y is None else y
-    bottom = layout.pot_bottom_z
-    return [
-        Segment(2.0, grip_pose_for_tool(tool, np.array([px + start, y, bottom + 0.15]), level + tilt), 0.0, grip),
-        Segment(1.5, grip_pose_for_tool(tool, np.array([px + start, y, bottom + depth]), level + tilt), 0.0, grip),
-        Segment(2.0, grip_pose_for_tool(tool, np.array([px + end, y, bottom + depth]), level + 0.3 * tilt), 0.0, grip),
-        Segment(1.0, grip_pose_for_tool(tool, np.array([px + end, y, bottom + depth + 0.02]), level), 0.0, grip),
-        Segment(2.0, grip_pose_for_tool(tool, np.array([px + end, y, bottom + carry_height]), level), 0.0, grip),
-    ]
+
+    dig_tilt: float = math.radians(-42.0)  # tool tilt while sweeping: the opening faces forward, 22 deg down
+    press: float = 0.004  # the lip's target below the pot bottom: the arm's stiffness keeps it on the bottom
+    start: float = -0.04  # cup centre at the start of the sweep
+    end: float = 0.028  # ... and at its end
+    rise: float = 0.03  # the lip rises this much while the cup turns up ...
+    advance: float = 0.018  # ... and moves this much further forward
+    turn_steps: int = 6
+    turn_seconds: float = 2.4
+    sweep_seconds: float = 3.0
+
+
+def ladle_scoop(layout: KitchenLayout, grip: float, x: float, level_tilt: float,
+                settings: ScoopSettings = ScoopSettings(), speed: float = 1.0) -> list[Segment]:
+    """From above the pot: down into the bed, sweep, turn level (``level_tilt``) and rise."""
+    _, py = layout.pot_center
+    bottom = layout.pot_bottom_z - settings.press
+    rim = layout.pot_bottom_z + layout.pot_height
+    s = settings
+
+    def at(duration: float, y: float, z_lowest: float, tilt: float) -> Segment:
+        return Segment(duration * speed, pose_with_lowest_at("ladle", x, py + y, z_lowest, tilt), 0.0, grip)
+
+    out = [at(2.0, s.start, rim + 0.03, s.dig_tilt), at(1.5, s.start, bottom, s.dig_tilt),
+           at(s.sweep_seconds, s.end, bottom, s.dig_tilt)]
+    for j in range(1, s.turn_steps + 1):
+        f = j / s.turn_steps
+        out.append(at(s.turn_seconds / s.turn_steps, s.end + s.advance * f, bottom + s.rise * f,
+                      s.dig_tilt + (level_tilt - s.dig_tilt) * f))
+    return out
+
+
+def turn_in_place(tool: str, point: np.ndarray, grip: float, duration: float, tilts: tuple[float, float],
+                  yaws: tuple[float, float] = (0.0, 0.0), steps: int = 5) -> list[Segment]:
+    """Turn the tool from one attitude to another keeping its working point at ``point``.
+
+    In short segments: one long segment would move the grip point in a straight line while the
+    rotation turns, swinging the working end through whatever lies below it.
+    """
+    out = []
+    for j in range(1, steps + 1):
+        f = j / steps
+        tilt = tilts[0] + (tilts[1] - tilts[0]) * f
+        yaw = yaws[0] + (yaws[1] - yaws[0]) * f
+        out.append(Segment(duration / steps, grip_pose_for_tool(tool, point, tilt, yaw), 0.0, grip))
+    return out
 
 
 def hold(segment: Segment, seconds: float) -> Segment:
