@@ -4,9 +4,10 @@ Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,
               [--ingredients rice,milk] [--preset quick] [--workers 2]
 
 Every trial: reset with the seed, the fixed stirring, the gap, then the demonstrator's motion
-part. Judged from ground truth at the end (success: more than 50 ml or at least 1 block in the
-bowl, the chosen tool still held, at most 30 ml / 0 blocks spilled) with simple stage info: tool
-held at the end, amount on the tool when it rose out of the pot, amount in the bowl, spilled.
+part, watched by the four-stage judge (``toolsense.world.judge``: right tool first, lifted off the
+rack and held to the end, more than 50 ml or at least 1 block on the tool when it leaves the pot
+and in the bowl at the end, at most 30 ml / 0 blocks spilled). Prints each trial's figures and
+the first stage that failed, then success per ingredient and variant.
 Trials run in at most 2 processes (the machine is shared).
 """
 
@@ -27,35 +28,23 @@ from toolsense.world.ingredients import Kind  # noqa: E402
 
 
 def run_trial(kitchen: Kitchen, seed: int, variant: str) -> dict:
-    """One trial; returns the stage info and the verdict."""
+    """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import Demonstrator
+    from toolsense.world.judge import TrialMonitor
 
-    lay = kitchen.layout
     kitchen.reset(seed)
     for t in range(kitchen.config.stir_steps):
         kitchen.step(kitchen.stir_action(t))
     kitchen.remove_spatula()
     actions, choices = Demonstrator(np.random.default_rng(seed + 1000), variant).plan(kitchen)
-    rim = lay.pot_bottom_z + lay.pot_height + 0.02
-    picked = None
+    monitor = TrialMonitor(kitchen)
     for action in actions:
         kitchen.step(action)
-        if picked is None:
-            pos, rot = kitchen.tool_pose(choices.tool)
-            from toolsense.world.scene import working_point
-            if (pos + rot @ working_point(choices.tool))[2] > rim and kitchen.held_tool() == choices.tool \
-                    and kitchen.steps > 60:
-                picked = kitchen.ground_truth().amount(choices.tool)
-    truth = kitchen.ground_truth()
-    blocks = kitchen.ingredient.kind is Kind.BLOCK
-    need = 1.0 if blocks else 50.0 + 1e-9
-    spill_ok = truth.amount("spilled") <= (0.0 if blocks else 30.0)
-    bowl = truth.amount("bowl")
-    success = truth.held_tool == kitchen.ingredient.best_tool == choices.tool and bowl >= need and spill_ok
-    if not blocks:
-        success = success and bowl > 50.0
-    return {"held": truth.held_tool, "picked": picked or 0.0, "bowl": bowl, "spilled": truth.amount("spilled"),
-            "success": bool(success), "grip": choices.grip}
+        monitor.observe()
+    record = monitor.verdict()
+    return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
+            "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip,
+            "failure": record.failure}
 
 
 def _job(args: tuple) -> list[dict]:
@@ -68,7 +57,7 @@ def _job(args: tuple) -> list[dict]:
                 row = run_trial(kitchen, seed, variant)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
-                       "error": f"{type(error).__name__}: {error}"[:120]}
+                       "failure": f"{type(error).__name__}: {error}"[:120]}
             out.append({"ingredient": name, "amount": amount, "variant": variant, "seed": seed, **row})
     kitchen.close()
     return out
@@ -99,7 +88,7 @@ def main() -> None:
         for result in pool.map(_job, jobs):
             rows.extend(result)
             for r in result:
-                extra = f"  {r['error']}" if "error" in r else ""
+                extra = f"  {r['failure']}" if r["failure"] else ""
                 print(f"{r['ingredient']:>13} {r['amount']:>5g} {r['variant']:>10} seed {r['seed']}: "
                       f"{'OK  ' if r['success'] else 'fail'} held {str(r['held']):>7} grip {r['grip']:5.1f} "
                       f"picked {r['picked']:6.1f} bowl {r['bowl']:6.1f} spilled {r['spilled']:5.1f}{extra}", flush=True)

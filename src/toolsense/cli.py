@@ -93,6 +93,7 @@ def collect(
     workers: int = typer.Option(2, min=1, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
     seed: int = typer.Option(0, help="base seed of every trial"),
+    max_attempts: Optional[int] = typer.Option(None, min=1, help="trials per episode before giving up (default: the preset's)"),
 ) -> None:
     """Record the training demonstrations (paper: 6 ingredients x 2 amounts x 4 repetitions)."""
     import dataclasses
@@ -106,6 +107,8 @@ def collect(
     if preset not in COLLECT_PRESETS:
         _fail(f"unknown preset {preset!r}; known: {', '.join(COLLECT_PRESETS)}")
     settings = dataclasses.replace(COLLECT_PRESETS[preset], base_seed=seed)
+    if max_attempts is not None:
+        settings = dataclasses.replace(settings, max_attempts=max_attempts)
     file = str(ingredients_file) if ingredients_file else None
     try:
         total = len(plan_specs(settings, file))

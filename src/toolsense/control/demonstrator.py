@@ -98,11 +98,11 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator) -> tuple[int, np.nda
     """(block, start, end, yaw) of the turner's slide: blade-centre positions (x, y) and tool yaw.
 
     The blade slides along its own length (the grasp resists that push with the pads' normals),
-    so the slide's direction is the tool's yaw, -120 to 180 deg (the wrist's reach). For
-    each block on the bottom and each candidate direction, the blade should start with its tip
-    6 mm short of the block's near edge and its heel clear of the pot's wall; the choice is the
-    one where that leaves the tip furthest from landing on the block. The slide ends with the
-    tip at the far wall, which stops the block so the blade gets under it.
+    so the slide's direction is the tool's yaw, -120 to 180 deg (the wrist's reach). For each
+    block on the bottom and each candidate direction, the blade should start with its tip 6 mm
+    short of the block's near edge and its heel clear of the pot's wall, and end with its tip
+    beyond the block's middle; the choice comes closest to both. The slide ends with the tip at
+    the far wall, which stops the block so the blade gets under it.
     """
     lay = kitchen.layout
     centre = np.array(lay.pot_center)
@@ -126,7 +126,8 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator) -> tuple[int, np.nda
             reach = math.sqrt((lay.pot_radius - 0.006) ** 2 - side ** 2)  # heel and tip stay this close to the centre line
             wanted_heel = along - half_extent - 0.006 - length
             heel = max(wanted_heel, -reach)
-            score = (heel - wanted_heel) + 0.002 * abs(yaw)  # tip landing on the block, then the turn
+            short_of_centre = max(0.0, along + 0.01 - (reach - 0.004))  # the tip must end beyond the block's middle
+            score = (heel - wanted_heel) + 2.0 * short_of_centre + 0.0005 * abs(yaw)
             if best is None or score < best[0]:
                 best = (score, int(body_index), yaw, heel, reach - 0.004, offset - along * direction)
     assert best is not None, "no block lies on the pot's bottom"

@@ -37,8 +37,9 @@ class CollectSettings:
 
 COLLECT_PRESETS = {
     "tiny": CollectSettings(world_preset="tiny", repetitions=1, ingredients=("rice", "bread"), amounts=()),
-    "quick": CollectSettings(world_preset="quick"),
-    "paper": CollectSettings(world_preset="paper"),
+    # the demonstrator fails some trials (blocks most), so full-size collections retry longer
+    "quick": CollectSettings(world_preset="quick", max_attempts=12),
+    "paper": CollectSettings(world_preset="paper", max_attempts=12),
 }
 
 

@@ -206,6 +206,7 @@ TURNER_LEVEL_TILT = math.radians(10.0)
 TURNER_BLADE = (0.045, 0.06)  # length along the blade, width across (m): room to get behind a block
 TURNER_SLATS = 3
 TURNER_SLOT_WIDTH = 0.022  # wider than any grain parcel: grains and liquid fall through
+TURNER_BLADE_HALF_THICKNESS = 0.0006  # 1.2 mm steel: a thin edge gets under a block
 TURNER_BLADE_START = np.array([0.0, 0.0, -TOOL_HANDLE_BELOW_GRIP])
 
 SPATULA_BLADE_HALF = (0.028, 0.0025, 0.035)
@@ -287,7 +288,7 @@ def _add_turner(spec: mujoco.MjSpec, pos) -> None:
     for k in range(TURNER_SLATS):
         x = -width / 2 + slat_width / 2 + k * (slat_width + TURNER_SLOT_WIDTH)
         centre = TURNER_BLADE_START + along * (length / 2) + across * x
-        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (length / 2, slat_width / 2, 0.0012), pos=centre, quat=slat_quat,
+        _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (length / 2, slat_width / 2, TURNER_BLADE_HALF_THICKNESS), pos=centre, quat=slat_quat,
               rgba=rgba, group=ITEM_GROUP, name=f"turner_slat{k}", mass=0.008, friction=(0.5, 0.005, 0.0001))
     # the crossbar joining the slats to the handle
     _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=TURNER_BLADE_START + along * 0.006,
@@ -334,7 +335,8 @@ def working_end_outline(tool: str) -> np.ndarray:
         along, normal = turner_blade_axes()
         length, width = TURNER_BLADE
         return np.array([TURNER_BLADE_START + along * s + np.array([x, 0.0, 0.0]) + normal * h
-                         for s in (0.0, length) for x in (-width / 2, width / 2) for h in (-0.0012, 0.0012)])
+                         for s in (0.0, length) for x in (-width / 2, width / 2)
+                         for h in (-TURNER_BLADE_HALF_THICKNESS, TURNER_BLADE_HALF_THICKNESS)])
     sx, sy, sz = SPATULA_BLADE_HALF
     centre = working_point("spatula")
     return np.array([centre + np.array([x, y, z]) for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)])
