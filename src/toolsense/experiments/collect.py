@@ -23,6 +23,7 @@ from ..atomic import atomic_path
 from ..data.episodes import DatasetError, episode_name, read_episode, write_episode
 from ..data.recording import MotionPlanner, record_episode
 from ..world import Kitchen, default_catalogue, world_preset
+from ..world.kinematics import IKError
 from ..world.kitchen import WorldUnstableError
 
 
@@ -101,6 +102,9 @@ def _collect_group(specs: list[EpisodeSpec], settings: CollectSettings, out: str
                                                  repetition=spec.repetition, preset=settings.world_preset)
             except WorldUnstableError as error:
                 failures.append(f"seed {seed}: unstable: {error}")
+                continue
+            except IKError as error:  # the planner found no reachable motion for this trial's state
+                failures.append(f"seed {seed}: no plan: {error}")
                 continue
             if record.success:
                 episode.meta.attempts = attempt + 1
