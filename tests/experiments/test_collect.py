@@ -56,14 +56,17 @@ def test_complete_episodes_are_skipped_on_rerun(tmp_path):
     assert manifest["complete"] == ["bread_1_rep0"]
 
 
-def test_a_trial_without_a_reachable_plan_is_a_failed_attempt_not_a_crash(tmp_path):
+def _unreachable(k: Kitchen):
     from toolsense.world.kinematics import IKError
 
-    def unreachable_factory(kitchen: Kitchen, rng: np.random.Generator):
-        def plan(k: Kitchen):
-            raise IKError("grip point cannot reach [9, 9, 9]")
-        return plan
+    raise IKError("grip point cannot reach [9, 9, 9]")
 
+
+def unreachable_factory(kitchen: Kitchen, rng: np.random.Generator):
+    return _unreachable
+
+
+def test_a_trial_without_a_reachable_plan_is_a_failed_attempt_not_a_crash(tmp_path):
     report = collect(tmp_path, SETTINGS, workers=1, planner_factory=unreachable_factory)
     assert report.kept == 0 and sorted(report.failed) == ["bread_1_rep0", "bread_1_rep1"]
     manifest = json.loads((tmp_path / "collect.json").read_text())
