@@ -46,7 +46,7 @@ def test_choices_follow_the_ingredient(catalogue, world):
     assert abs(ladle.dig_tilt_deg) > 3 * abs(turner.dig_tilt_deg)  # deep for a ladle, small for a turner
     assert Demonstrator(np.random.default_rng(0), "wrong_tool").plan(rice)[1].tool == "turner"
     assert Demonstrator(np.random.default_rng(0), "weak_grip").plan(rice)[1].grip < 10
-    assert Demonstrator(np.random.default_rng(0), "wrong_tilt").plan(rice)[1].carry_tilt_deg < -45
+    assert abs(Demonstrator(np.random.default_rng(0), "wrong_tilt").plan(rice)[1].dig_tilt_deg) < 10  # a level cup
     # natural variation between repetitions, determinism for one generator seed
     a1, c1 = Demonstrator(np.random.default_rng(1)).plan(rice)
     a2, c2 = Demonstrator(np.random.default_rng(1)).plan(rice)

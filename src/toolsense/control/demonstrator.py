@@ -18,8 +18,9 @@ Choices, all derived from the ingredient's properties and state, with seeded nat
   which stops the block so the blade gets under it.
 
 Variants (by name) that must fail, to show the properties matter: ``wrong_tool`` (the other
-tool), ``weak_grip`` (a grip fit for the lightest load only), ``wrong_tilt`` (the tool carried
-tipped far from level, so the load slides off between pot and bowl).
+tool), ``weak_grip`` (a grip fit for the lightest load only), ``wrong_tilt`` (each tool picks up
+with the other's tilt: a nearly level ladle cup dragged through the bed, a turner blade driven
+steeply tip-down into the bottom).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ class DemoChoices:
     grip: float  # N
     expected_load_g: float
     dig_tilt_deg: float  # tip from level while picking up (ladle: deep, its cup facing forward; turner: small)
-    carry_tilt_deg: float  # tilt from level while carrying (large only for the wrong tilt)
+    carry_tilt_deg: float  # tilt from level while carrying (natural variation only)
     pour_tilt_deg: float  # tool tilt that tips the load out over the bowl
     pour_yaw_deg: float  # tool yaw while pouring (turned toward the robot: the right arm reaches further)
     approach_x: float  # m, world x of the ladle's sweep or the turner's slide start
@@ -178,17 +179,19 @@ class Demonstrator:
             x = px + rng.uniform(-0.008, 0.008)
             start = np.array([x, py + self.scoop.start + rng.uniform(-0.004, 0.004)])
             end = np.array([x, py + self.scoop.end + rng.uniform(-0.004, 0.004)])
+            if self.variant == "wrong_tilt":  # a nearly level cup can only be dragged where the arm reaches it
+                start, end = np.array([x, py + 0.02]), np.array([x, py + 0.035])
+        deep = math.degrees(self.scoop.dig_tilt - LEVEL_TILT["ladle"])  # the ladle's: its cup faces forward
+        wrong = self.variant == "wrong_tilt"  # each tool picks up with the other's tilt
         if tool == "ladle":
-            dig = math.degrees(self.scoop.dig_tilt - LEVEL_TILT["ladle"]) + rng.uniform(-2.0, 2.0)
+            dig = -6.0 + rng.uniform(-1.0, 1.0) if wrong else deep + rng.uniform(-2.0, 2.0)
             pour = -40.0 + rng.uniform(-4.0, 4.0)  # the opening faces 20 deg below horizontal
         else:
-            dig = -6.0 + rng.uniform(-1.0, 1.0)  # the blade's tip a little down, onto the bottom
+            # the turner's: the blade's tip a little down, onto the bottom
+            dig = -40.0 + rng.uniform(-2.0, 2.0) if wrong else -6.0 + rng.uniform(-1.0, 1.0)
             pour = math.degrees(LEVEL_TILT["turner"]) - 52.0 + rng.uniform(-3.0, 3.0)  # blade 52 deg tip down
         pour_yaw = 30.0 + rng.uniform(-3.0, 3.0)
         carry = rng.uniform(-2.0, 2.0)
-        if self.variant == "wrong_tilt":
-            # tipped far toward +y while lifting and carrying: the load slides off between pot and bowl
-            carry = -(60.0 if tool == "ladle" else 45.0) + rng.uniform(-4.0, 4.0)
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
                            round(carry, 2), round(pour, 2), round(pour_yaw, 2), round(float(start[0]), 4), round(float(start[1]), 4),
                            round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2), target,
@@ -236,8 +239,8 @@ class Demonstrator:
         table = lay.table_height
         pour_yaw = math.radians(c.pour_yaw_deg)
         pour_tilt = math.radians(c.pour_tilt_deg)
-        over_bowl = wp(2.5, bx, by - 0.015, table + CARRY_HEIGHT, carry)
         pour_point = np.array([bx, by - 0.015, table + CARRY_HEIGHT])
+        over_bowl = wp(2.5, *pour_point, carry)
         # tip first, then turn toward the robot as well: the arm cannot turn a level ladle there
         upright = LEVEL_TILT["turner"] if tool == "turner" else 0.0
         tip_out = (turn_in_place(tool, pour_point, g, 0.8 * s, (carry, upright), steps=3)
