@@ -49,6 +49,10 @@ GRIP_PER_FRICTION = 6.0  # N per unit of the ingredient's friction (drag while s
 WEAK_GRIP = 7.0  # N: swings even a light load, drops a heavy one
 LADLE_CAPACITY_ML = 150.0  # the cup's volume (radius 3.5 cm, depth 4.5 cm, flared walls), rounded down
 CARRY_HEIGHT = 0.16  # working point above the pot bottom / bowl while carrying (m)
+# A shallow bed must be scooped with the lip pressed onto the bottom; a deep one (600 ml) skimmed
+# 1 cm above it, or it resists the sweep until the fingers give and the ladle is wrenched out.
+DEEP_BED_ML = 450.0
+LIP_PRESS_SHALLOW, LIP_PRESS_DEEP = 0.004, -0.01
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,7 @@ class DemoChoices:
     end_x: float  # m, world x and y where the sweep or slide ends
     end_y: float
     yaw_deg: float  # tool yaw while picking up (turner: slides along its blade toward a wall)
+    lip_press_mm: float  # ladle: how far below the pot's bottom the lip is aimed (negative: above it)
     target_body: int | None  # the block aimed at (turner), else None
     speed: float  # duration multiplier (natural variation of tempo)
 
@@ -194,7 +199,8 @@ class Demonstrator:
         carry = rng.uniform(-2.0, 2.0)
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
                            round(carry, 2), round(pour, 2), round(pour_yaw, 2), round(float(start[0]), 4), round(float(start[1]), 4),
-                           round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2), target,
+                           round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2),
+                           1000.0 * (LIP_PRESS_DEEP if kitchen.amount >= DEEP_BED_ML else LIP_PRESS_SHALLOW), target,
                            round(float(rng.uniform(0.93, 1.07)), 3))
 
     # --- motion -----------------------------------------------------------------------------
@@ -218,7 +224,7 @@ class Demonstrator:
         out = pick_from_rack(lay, tool, g, speed=s)
         if tool == "ladle":
             scoop = dataclasses.replace(self.scoop, dig_tilt=dig, start=c.approach_y - lay.pot_center[1],
-                                        end=c.end_y - lay.pot_center[1])
+                                        end=c.end_y - lay.pot_center[1], press=c.lip_press_mm / 1000.0)
             out += ladle_scoop(lay, g, c.approach_x, level, scoop, speed=s)
             # rise straight up, but with the level cup's rim clear of the far wall
             end_x, end_y = c.approach_x, min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
