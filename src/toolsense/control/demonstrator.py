@@ -136,7 +136,8 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator) -> tuple[int, np.nda
             score = (heel - wanted_heel) + 2.0 * short_of_centre + 0.0005 * abs(yaw)
             if best is None or score < best[0]:
                 best = (score, int(body_index), yaw, heel, reach - 0.004, offset - along * direction)
-    assert best is not None, "no block lies on the pot's bottom"
+    if best is None:
+        raise ValueError("no block lies on the pot's bottom where a turner could slide under it")
     _, target, yaw, heel, tip_end, perpendicular = best
     yaw += math.radians(rng.uniform(-3.0, 3.0))
     direction = np.array([-math.sin(yaw), math.cos(yaw)])

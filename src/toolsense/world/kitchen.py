@@ -113,6 +113,7 @@ class Kitchen:
         self._torque_adr = m.sensor("wrist_torque").adr[0]
         self._touch_adr = np.array([m.sensor(n).adr[0] for n in TOUCH_SENSORS])
         self._tool_body = {t: m.body(t).id for t in TOOLS}
+        self._rest_poses = {t: rest_pose(layout, t) for t in ("ladle", "turner")}  # fixed: the rack never moves
         self._tool_qpos = {t: m.joint(f"{t}_free").qposadr[0] for t in TOOLS}
         self._tool_dof = {t: m.joint(f"{t}_free").dofadr[0] for t in TOOLS}
         self._ingredient_body = np.array([m.body(f"ingredient_{i}").id for i in range(self.count)])
@@ -141,8 +142,7 @@ class Kitchen:
         self._apply_command(self._command)
         mujoco.mj_forward(m, d)
         self.place_tool_in_hand("spatula")
-        for tool in ("ladle", "turner"):
-            position, rotation = rest_pose(self.layout, tool)
+        for tool, (position, rotation) in self._rest_poses.items():
             self._set_free_pose(tool, position, mat_to_quat(rotation))
         self._place_ingredient(rng)
         # Tighten the grip gradually while everything settles: a sudden squeeze shoots a light tool out.
@@ -400,7 +400,8 @@ class Kitchen:
         for tool in TOOLS:
             pos, _ = self.tool_pose(tool)
             positions[tool] = pos
-            on_rack[tool] = bool(np.linalg.norm(pos - rest_pose(self.layout, tool)[0]) < 0.02) if tool != "spatula" else False
+            rest = self._rest_poses.get(tool)
+            on_rack[tool] = rest is not None and bool(np.linalg.norm(pos - rest[0]) < 0.02)
         per_body = 1.0 if self.ingredient.kind is Kind.BLOCK else self.ingredient.parcel_volume_ml(
             self.config.packing_fraction, self.config.particle_radius_scale)
         return GroundTruth(self.held_tool(), positions, on_rack, self.ingredient_positions(), counts, per_body,

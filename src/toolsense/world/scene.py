@@ -244,6 +244,11 @@ def _handle(body: mujoco.MjsBody, name: str, below: float, rgba, mass: float, co
               group=ITEM_GROUP, name=f"{name}_collar", mass=0.005)
 
 
+# The cup's own frame (opening along its z) in the tool frame: the cup's geometry and its outline
+# are both built from it.
+LADLE_CUP_QUAT = quat_axis_angle((1, 0, 0), -LADLE_LEVEL_TILT)
+
+
 def ladle_cup_frame() -> tuple[np.ndarray, np.ndarray]:
     """(bottom centre, opening axis) of the ladle cup in the tool frame; the rim meets the handle's end."""
     alpha = LADLE_LEVEL_TILT
@@ -261,7 +266,7 @@ def _add_ladle(spec: mujoco.MjSpec, pos) -> None:
     bottom, _ = ladle_cup_frame()
     _round_container(body, "ladle_cup", LADLE_CUP_RADIUS, LADLE_CUP_DEPTH, thickness=LADLE_WALL,
                      segments=LADLE_CUP_SEGMENTS, flare=LADLE_FLARE, rgba=rgba, group=ITEM_GROUP, mass_total=0.06,
-                     frame_quat=quat_axis_angle((1, 0, 0), -LADLE_LEVEL_TILT), frame_pos=bottom,
+                     frame_quat=LADLE_CUP_QUAT, frame_pos=bottom,
                      friction=(0.5, 0.005, 0.0001))
 
 
@@ -323,7 +328,7 @@ def working_end_outline(tool: str) -> np.ndarray:
     """
     if tool == "ladle":
         bottom, opening = ladle_cup_frame()
-        rot = quat_to_mat(quat_axis_angle((1, 0, 0), -LADLE_LEVEL_TILT))
+        rot = quat_to_mat(LADLE_CUP_QUAT)
         rim_radius = LADLE_CUP_RADIUS + LADLE_WALL + LADLE_CUP_DEPTH * math.tan(LADLE_FLARE)
         out = []
         for angle in np.linspace(0.0, 2 * math.pi, 36, endpoint=False):
