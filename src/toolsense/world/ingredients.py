@@ -20,6 +20,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..messages import finite_number, shown
+
 
 class IngredientError(ValueError):
     """A malformed ingredient file or entry; the message names the file, ingredient and field."""
@@ -104,7 +106,7 @@ class Catalogue:
             return self.ingredients[name]
         except KeyError:
             known = ", ".join(self.ingredients)
-            raise IngredientError(f"unknown ingredient {name!r}; known: {known}") from None
+            raise IngredientError(f"unknown ingredient {shown(name)}; known: {known}") from None
 
     def __contains__(self, name: object) -> bool:
         return name in self.ingredients
@@ -137,10 +139,11 @@ _ALLOWED_KEYS = {
 
 
 def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingredient:
-    label = entry.get("name", f"#{index}") if isinstance(entry, Mapping) else f"#{index}"
+    name = entry.get("name") if isinstance(entry, Mapping) else None
+    label = shown(name) if isinstance(name, str) else f"#{index}"
 
     def fail(fieldname: str, problem: str) -> IngredientError:
-        return IngredientError(f"{where}: ingredient {label!r}: field {fieldname!r}: {problem}")
+        return IngredientError(f"{where}: ingredient {label}: field {shown(fieldname)}: {problem}")
 
     if not isinstance(entry, Mapping):
         raise IngredientError(f"{where}: ingredient #{index}: expected a table, got {type(entry).__name__}")
@@ -155,60 +158,62 @@ def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingre
             return default
         value = entry[fieldname]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise fail(fieldname, f"expected a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value) or not (low <= value <= high):
-            raise fail(fieldname, f"{value!r} outside [{low}, {high}]")
-        return value
+            raise fail(fieldname, f"expected a number, got {shown(value)}")
+        number = finite_number(value)
+        if number is None or not (low <= number <= high):
+            raise fail(fieldname, f"{shown(value)} outside [{low}, {high}]")
+        return number
 
     def vector(fieldname: str, low: float, high: float) -> tuple[float, float, float]:
         value = entry.get(fieldname)
         if value is None:
             raise fail(fieldname, "missing")
         if not isinstance(value, list) or len(value) != 3:
-            raise fail(fieldname, f"expected a list of 3 numbers, got {value!r}")
+            raise fail(fieldname, f"expected a list of 3 numbers, got {shown(value)}")
         out = []
         for item in value:
-            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                raise fail(fieldname, f"expected numbers, got {item!r}")
-            if not (low <= item <= high):
-                raise fail(fieldname, f"{item!r} outside [{low}, {high}]")
-            out.append(float(item))
+            number = finite_number(item)
+            if number is None:
+                raise fail(fieldname, f"expected finite numbers, got {shown(item)}")
+            if not (low <= number <= high):
+                raise fail(fieldname, f"{shown(item)} outside [{low}, {high}]")
+            out.append(number)
         return (out[0], out[1], out[2])
 
     name = entry.get("name")
     if not isinstance(name, str) or not name.strip() or not name.replace(" ", "_").replace("-", "_").isidentifier():
-        raise fail("name", f"expected a plain name (letters, digits, spaces, - or _), got {name!r}")
+        raise fail("name", f"expected a plain name (letters, digits, spaces, - or _), got {shown(name)}")
     try:
         kind = Kind(entry.get("kind"))
     except ValueError:
-        raise fail("kind", f"expected one of {[k.value for k in Kind]}, got {entry.get('kind')!r}") from None
+        raise fail("kind", f"expected one of {[k.value for k in Kind]}, got {shown(entry.get('kind'))}") from None
     trained = entry.get("trained", False)
     if not isinstance(trained, bool):
-        raise fail("trained", f"expected true or false, got {trained!r}")
+        raise fail("trained", f"expected true or false, got {shown(trained)}")
     description = entry.get("description", "")
     if not isinstance(description, str):
         raise fail("description", "expected a string")
 
     condim = entry.get("condim", 1 if kind is Kind.LIQUID else 3)
-    if condim not in (1, 3, 4, 6) or isinstance(condim, bool):
-        raise fail("condim", f"expected 1, 3, 4 or 6, got {condim!r}")
+    if not isinstance(condim, int) or isinstance(condim, bool) or condim not in (1, 3, 4, 6):
+        raise fail("condim", f"expected 1, 3, 4 or 6, got {shown(condim)}")
     friction = number("friction", 0.0, 3.0, 0.0 if kind is Kind.LIQUID else None)
     stiffness = number("stiffness", 0.01, 1.0, 1.0)
     color = vector("color", 0.0, 1.0)
 
     amounts_raw = entry.get("amounts", [600.0] if kind.is_particles else [1.0])
     if not isinstance(amounts_raw, list) or not amounts_raw:
-        raise fail("amounts", f"expected a non-empty list, got {amounts_raw!r}")
+        raise fail("amounts", f"expected a non-empty list, got {shown(amounts_raw)}")
     amounts: list[float] = []
-    for amount in amounts_raw:
-        if isinstance(amount, bool) or not isinstance(amount, (int, float)) or not math.isfinite(amount) or amount <= 0:
-            raise fail("amounts", f"expected positive numbers, got {amount!r}")
+    for raw in amounts_raw:
+        amount = finite_number(raw)
+        if amount is None or amount <= 0:
+            raise fail("amounts", f"expected positive numbers, got {shown(raw)}")
         if kind is Kind.BLOCK and (amount != int(amount) or amount > 4):
-            raise fail("amounts", f"blocks come in whole numbers from 1 to 4, got {amount!r}")
+            raise fail("amounts", f"blocks come in whole numbers from 1 to 4, got {shown(raw)}")
         if kind.is_particles and amount > 1500:
-            raise fail("amounts", f"{amount!r} ml does not fit the pot (at most 1500)")
-        amounts.append(float(amount))
+            raise fail("amounts", f"{shown(raw)} ml does not fit the pot (at most 1500)")
+        amounts.append(amount)
 
     if kind.is_particles:
         for forbidden in ("block_mass", "block_size"):
@@ -216,7 +221,7 @@ def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingre
                 raise fail(forbidden, f"only blocks have {forbidden}")
         shape = entry.get("shape", "sphere")
         if shape != "sphere":
-            raise fail("shape", f"particles are spheres, got {shape!r}")
+            raise fail("shape", f"particles are spheres, got {shown(shape)}")
         return Ingredient(
             name=name, kind=kind, color=color, friction=friction, stiffness=stiffness, condim=condim,
             bulk_density=number("bulk_density", 0.05, 3.0),
@@ -228,7 +233,7 @@ def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingre
             raise fail(forbidden, f"blocks have block_mass and block_size, not {forbidden}")
     shape = entry.get("shape", "box")
     if shape not in BLOCK_SHAPES:
-        raise fail("shape", f"expected one of {list(BLOCK_SHAPES)}, got {shape!r}")
+        raise fail("shape", f"expected one of {list(BLOCK_SHAPES)}, got {shown(shape)}")
     return Ingredient(
         name=name, kind=kind, color=color, friction=friction, stiffness=stiffness, condim=condim,
         block_mass=number("block_mass", 0.002, 1.0),
@@ -246,14 +251,14 @@ def parse_catalogue(text: str, where: str) -> Catalogue:
     entries = document.get("ingredient")
     extra = set(document) - {"ingredient"}
     if extra:
-        raise IngredientError(f"{where}: unknown top-level key {sorted(extra)[0]!r} (expected [[ingredient]] tables)")
+        raise IngredientError(f"{where}: unknown top-level key {shown(sorted(extra)[0])} (expected [[ingredient]] tables)")
     if not isinstance(entries, list) or not entries:
         raise IngredientError(f"{where}: no [[ingredient]] tables found")
     ingredients: dict[str, Ingredient] = {}
     for index, entry in enumerate(entries):
         ingredient = _parse_ingredient(entry, where, index)
         if ingredient.name in ingredients:
-            raise IngredientError(f"{where}: ingredient {ingredient.name!r}: field 'name': defined twice")
+            raise IngredientError(f"{where}: ingredient {shown(ingredient.name)}: field 'name': defined twice")
         ingredients[ingredient.name] = ingredient
     return Catalogue(ingredients)
 
