@@ -17,6 +17,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from toolsense.messages import finite_number, shown, shown_name
+
 MOTOR_SIZE = 7
 """6 arm joint angles + 1 gripper angle."""
 GRIP_SIZE = 1
@@ -33,7 +35,7 @@ class ConfigError(ValueError):
 
 
 def _fail(path: str, message: str, value: Any) -> typing.NoReturn:
-    raise ConfigError(f"config field '{path}': {message}, got {value!r}")
+    raise ConfigError(f"config field '{path}': {message}, got {shown(value)}")
 
 
 def _positive_int(path: str, value: Any) -> None:
@@ -43,8 +45,8 @@ def _positive_int(path: str, value: Any) -> None:
 
 def _number(path: str, value: Any, low: float | None = None, high: float | None = None,
             low_open: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
-        _fail(path, "must be a number", value)
+    if finite_number(value) is None:
+        _fail(path, "must be a finite number", value)
     if low is not None and (value <= low if low_open else value < low):
         _fail(path, f"must be {'>' if low_open else '>='} {low}", value)
     if high is not None and value > high:
@@ -268,7 +270,8 @@ class TrainConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             _fail("train.seed", "must be a non-negative integer", self.seed)
         if not isinstance(self.device, str) or not (
-                self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
+                self.device in ("auto", "cpu", "cuda") or (
+                    self.device.startswith("cuda:") and self.device[5:].isdecimal())):
             _fail("train.device", "must be auto, cpu, cuda or cuda:N", self.device)
         for name in ("cae_optimizer", "mtrnn_optimizer"):
             if getattr(self, name) not in ("sgd", "adam"):
@@ -305,6 +308,8 @@ class RunConfig:
             data = json.loads(text)
         except json.JSONDecodeError as error:
             raise ConfigError(f"config: not valid JSON ({error})") from None
+        except RecursionError:
+            raise ConfigError("config: not valid JSON (nested too deeply)") from None
         return cls.from_dict(data)
 
     def with_modalities(self, modalities: Modalities) -> RunConfig:
@@ -324,9 +329,10 @@ def config_from_dict(cls: type, data: Any, path: str = "") -> Any:
         _fail(label, "must be an object", data)
     hints = typing.get_type_hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(names))
+    unknown = sorted((key for key in data if key not in names), key=str)
     if unknown:
-        _fail(f"{path + '.' if path else ''}{unknown[0]}", "is not a known field", data[unknown[0]])
+        _fail(f"{path + '.' if path else ''}{shown_name(unknown[0])}", "is not a known field",
+              data[unknown[0]])
     values: dict[str, Any] = {}
     for name in names:
         key = f"{path + '.' if path else ''}{name}"
@@ -345,7 +351,8 @@ def _convert(hint: Any, value: Any, path: str) -> Any:
             _fail(path, "must be a list", value)
         return tuple(value)
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
+        number = finite_number(value)  # None for an int too big for a float: refused below
+        return value if number is None else number
     if hint in (int, str, bool) and (not isinstance(value, hint) or
                                      (hint is int and isinstance(value, bool))):
         _fail(path, f"must be of type {hint.__name__}", value)
@@ -393,5 +400,5 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
                               checkpoint_every_s=1.0))
     else:
         raise ConfigError(f"config field 'preset': must be one of {', '.join(PRESET_NAMES)}, "
-                          f"got {name!r}")
+                          f"got {shown(name)}")
     return run

@@ -17,6 +17,14 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from ..messages import finite_number, shown
+
+MAX_IMAGE_SIDE = 4096
+"""Largest camera image side (pixels) the offscreen renderer is asked for."""
+_POSITIVE_NUMBERS = ("timestep", "solver_tolerance", "impratio", "control_hz", "sensor_hz",
+                     "particle_radius_scale", "max_grip_force", "max_body_speed")
+_POSITIVE_INTEGERS = ("solver_iterations", "image_width", "image_height", "stir_steps", "motion_steps")
+
 
 class WorldConfigError(ValueError):
     """An invalid world setting; the message names the field."""
@@ -61,29 +69,41 @@ class WorldConfig:
     max_body_speed: float = 8.0
 
     def __post_init__(self) -> None:
-        positive = ("timestep", "solver_tolerance", "impratio", "control_hz", "sensor_hz",
-                    "particle_radius_scale", "max_grip_force", "max_body_speed")
-        for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-                raise WorldConfigError(f"world config: field {name!r}: expected a positive number, got {value!r}")
-        for name in ("solver_iterations", "image_width", "image_height", "stir_steps", "motion_steps"):
+        """Refuse a setting the simulator cannot run with, naming the field."""
+
+        def fail(name: str, problem: str) -> WorldConfigError:
+            return WorldConfigError(f"world config: field {name!r}: {problem}, got {shown(getattr(self, name))}")
+
+        for name in _POSITIVE_NUMBERS:
+            value = finite_number(getattr(self, name))
+            if value is None or value <= 0:
+                raise fail(name, "expected a positive number")
+        for name in _POSITIVE_INTEGERS:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                raise WorldConfigError(f"world config: field {name!r}: expected a positive integer, got {value!r}")
-        if not 0.3 <= self.packing_fraction <= 0.74:
-            raise WorldConfigError(f"world config: field 'packing_fraction': {self.packing_fraction!r} outside [0.3, 0.74]")
-        if not isinstance(self.noslip_iterations, int) or self.noslip_iterations < 0:
-            raise WorldConfigError(f"world config: field 'noslip_iterations': expected an integer >= 0, got {self.noslip_iterations!r}")
-        if self.solver not in ("PGS", "CG", "Newton"):
-            raise WorldConfigError(f"world config: field 'solver': expected PGS, CG or Newton, got {self.solver!r}")
-        if self.settle_seconds < 0:
-            raise WorldConfigError("world config: field 'settle_seconds': must be >= 0")
-        if abs(self.sensor_hz / self.control_hz - round(self.sensor_hz / self.control_hz)) > 1e-9:
-            raise WorldConfigError("world config: field 'sensor_hz': must be a whole multiple of control_hz")
-        steps = 1.0 / (self.sensor_hz * self.timestep)
-        if abs(steps - round(steps)) > 1e-6:
-            raise WorldConfigError(f"world config: field 'timestep': {self.timestep} s does not divide the {1 / self.sensor_hz} s sensor period")
+                raise fail(name, "expected a positive integer")
+        for name in ("image_width", "image_height"):
+            if getattr(self, name) > MAX_IMAGE_SIDE:
+                raise fail(name, f"expected at most {MAX_IMAGE_SIDE} pixels")
+        packing = finite_number(self.packing_fraction)
+        if packing is None or not 0.3 <= packing <= 0.74:
+            raise fail("packing_fraction", "expected a number in [0.3, 0.74]")
+        if not isinstance(self.noslip_iterations, int) or isinstance(self.noslip_iterations, bool) \
+                or self.noslip_iterations < 0:
+            raise fail("noslip_iterations", "expected an integer >= 0")
+        if not isinstance(self.solver, str) or self.solver not in ("PGS", "CG", "Newton"):
+            raise fail("solver", "expected PGS, CG or Newton")
+        settle = finite_number(self.settle_seconds)
+        if settle is None or settle < 0:
+            raise fail("settle_seconds", "expected a number >= 0")
+        if not isinstance(self.render, bool):
+            raise fail("render", "expected true or false")
+        ratio = self.sensor_hz / self.control_hz
+        if not math.isfinite(ratio) or ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise fail("sensor_hz", f"must be a whole multiple of control_hz ({self.control_hz!r})")
+        steps = 1.0 / (self.sensor_hz * self.timestep) if self.sensor_hz * self.timestep > 0 else math.inf
+        if not math.isfinite(steps) or round(steps) < 1 or abs(steps - round(steps)) > 1e-6:
+            raise fail("timestep", f"does not divide the {1 / self.sensor_hz:g} s sensor period")
 
     @property
     def physics_steps_per_sample(self) -> int:
@@ -98,18 +118,30 @@ class WorldConfig:
         return self.stir_steps + self.motion_steps
 
     def replace(self, **changes: Any) -> "WorldConfig":
+        """This config with some fields changed (an override); an unknown name is refused by name."""
+        _refuse_unknown(changes, "world config")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any], where: str = "world config") -> "WorldConfig":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise WorldConfigError(f"{where}: unknown field {sorted(unknown)[0]!r}")
-        return cls(**values)
+    def from_dict(cls, values: Any, where: str = "world config") -> "WorldConfig":
+        """Build from a JSON object (e.g. an episode's ``world_config``); errors start with ``where``."""
+        if not isinstance(values, dict):
+            raise WorldConfigError(f"{where}: expected an object of world settings, got {shown(values)}")
+        _refuse_unknown(values, where)
+        try:
+            return cls(**values)
+        except WorldConfigError as error:
+            raise WorldConfigError(f"{where}: {error}") from None
+
+
+def _refuse_unknown(values: dict[Any, Any], where: str) -> None:
+    known = {f.name for f in dataclasses.fields(WorldConfig)}
+    unknown = sorted(shown(name) for name in values if name not in known)
+    if unknown:
+        raise WorldConfigError(f"{where}: unknown field {unknown[0]}")
 
 
 WORLD_PRESETS: dict[str, WorldConfig] = {
@@ -123,7 +155,6 @@ WORLD_PRESETS: dict[str, WorldConfig] = {
 
 
 def world_preset(name: str) -> WorldConfig:
-    try:
-        return WORLD_PRESETS[name]
-    except KeyError:
-        raise WorldConfigError(f"unknown world preset {name!r}; known: {', '.join(WORLD_PRESETS)}") from None
+    if not isinstance(name, str) or name not in WORLD_PRESETS:
+        raise WorldConfigError(f"unknown world preset {shown(name)}; known: {', '.join(WORLD_PRESETS)}")
+    return WORLD_PRESETS[name]
