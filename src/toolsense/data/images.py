@@ -16,6 +16,8 @@ def fit_image_size(images: np.ndarray, height: int, width: int, where: str = "im
     frames, and a CAE narrower still can take them averaged down by an integer factor.
     """
     _, h, w, _ = images.shape
+    if height < 1 or width < 1:
+        raise ImageSizeError(f"{where}: the model's image size {width}x{height} is empty")
     if (h, w) == (height, width):
         return images
     if h % height or w % width or h // height != w // width:
