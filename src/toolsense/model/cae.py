@@ -40,24 +40,27 @@ def _initialise(layers: nn.Module, generator: torch.Generator) -> None:
             module.bias.zero_()
 
 
-def _conv(config: CAEConfig, transposed: bool, in_channels: int, out_channels: int) -> nn.Module:
+def _conv(config: CAEConfig, transposed: bool, in_channels: int, out_channels: int,
+          device: torch.device | str) -> nn.Module:
     layer_type = nn.ConvTranspose2d if transposed else nn.Conv2d
     return nn.utils.skip_init(layer_type, in_channels, out_channels, config.kernel_size,
-                              stride=config.stride, padding=config.padding)
+                              stride=config.stride, padding=config.padding, device=device)
 
 
 class ImageEncoder(nn.Sequential):
     """Table I layers 1-7: image (N, 3, H, W) in [0, 1] -> features (N, F) in (0, 1)."""
 
-    def __init__(self, config: CAEConfig):
+    def __init__(self, config: CAEConfig, device: torch.device | str = "cpu"):
         channels = (3, *config.channels)
         layers: list[nn.Module] = []
         for in_channels, out_channels in zip(channels[:-1], channels[1:]):
-            layers += [_conv(config, False, in_channels, out_channels), nn.ReLU()]
+            layers += [_conv(config, False, in_channels, out_channels, device), nn.ReLU()]
         flat = int(np.prod(config.bottleneck_shape))
-        centre = nn.utils.skip_init(nn.Linear, config.hidden_size, config.feature_size)
+        centre = nn.utils.skip_init(nn.Linear, config.hidden_size, config.feature_size,
+                                    device=device)
         centre.is_centre = True
-        layers += [nn.Flatten(), nn.utils.skip_init(nn.Linear, flat, config.hidden_size),
+        layers += [nn.Flatten(),
+                   nn.utils.skip_init(nn.Linear, flat, config.hidden_size, device=device),
                    nn.ReLU(), centre, nn.Sigmoid()]
         super().__init__(*layers)
         self.config = config
@@ -72,15 +75,16 @@ class ImageEncoder(nn.Sequential):
 class ImageDecoder(nn.Sequential):
     """Table I layers 8-14: features (N, F) -> reconstruction (N, 3, H, W)."""
 
-    def __init__(self, config: CAEConfig):
+    def __init__(self, config: CAEConfig, device: torch.device | str = "cpu"):
         flat = int(np.prod(config.bottleneck_shape))
         layers: list[nn.Module] = [
-            nn.utils.skip_init(nn.Linear, config.feature_size, config.hidden_size), nn.ReLU(),
-            nn.utils.skip_init(nn.Linear, config.hidden_size, flat), nn.ReLU(),
+            nn.utils.skip_init(nn.Linear, config.feature_size, config.hidden_size, device=device),
+            nn.ReLU(),
+            nn.utils.skip_init(nn.Linear, config.hidden_size, flat, device=device), nn.ReLU(),
             nn.Unflatten(1, config.bottleneck_shape)]
         channels = (3, *config.channels)[::-1]
         for in_channels, out_channels in zip(channels[:-1], channels[1:]):
-            layers += [_conv(config, True, in_channels, out_channels), nn.ReLU()]
+            layers += [_conv(config, True, in_channels, out_channels, device), nn.ReLU()]
         super().__init__(*layers)
 
 
@@ -88,14 +92,16 @@ class CAE(nn.Module):
     """Encoder and decoder together; train with `reconstruction_loss`.
 
     ``generator`` draws the initial weights; ``None`` leaves them uninitialised, for a model
-    whose weights are loaded next.
+    whose weights are loaded next. ``device="meta"`` builds the layers without memory, for
+    their shapes alone.
     """
 
-    def __init__(self, config: CAEConfig, *, generator: torch.Generator | None):
+    def __init__(self, config: CAEConfig, *, generator: torch.Generator | None,
+                 device: torch.device | str = "cpu"):
         super().__init__()
         self.config = config
-        self.encoder = ImageEncoder(config)
-        self.decoder = ImageDecoder(config)
+        self.encoder = ImageEncoder(config, device)
+        self.decoder = ImageDecoder(config, device)
         if generator is not None:
             _initialise(self, generator)
 

@@ -30,6 +30,7 @@ import safetensors.torch
 import torch
 from torch import Tensor
 
+from toolsense.messages import first_line, shown
 from toolsense.model.cae import CAE
 from toolsense.model.config import ConfigError, Modalities, RunConfig
 from toolsense.model.mtrnn import MTRNN
@@ -76,15 +77,16 @@ def read_tensors(path: Path) -> tuple[dict[str, Tensor], dict[str, str]]:
             metadata = dict(handle.metadata() or {})
             tensors = {name: handle.get_tensor(name) for name in handle.keys()}
     except Exception as error:  # safetensors raises its own error type for malformed headers
-        raise ModelFormatError(f"{path}: not a readable safetensors file ({error})") from None
+        raise ModelFormatError(f"{path}: not a readable safetensors file "
+                               f"({first_line(error)[:200]})") from None
     return tensors, metadata
 
 
 def expected_weight_shapes(config: RunConfig, sequence_count: int) -> dict[str, tuple[int, ...]]:
     """Every tensor ``weights.safetensors`` must hold for this configuration, with its shape."""
     shapes: dict[str, tuple[int, ...]] = {}
-    if config.model.modalities.image:
-        cae = CAE(config.model.cae, generator=None)
+    if config.model.modalities.image:  # on the meta device: a file's sizes cannot exhaust memory
+        cae = CAE(config.model.cae, generator=None, device="meta")
         shapes.update({f"cae.{name}": tuple(value.shape)
                        for name, value in cae.state_dict().items()})
     units = config.model.io_size + config.model.mtrnn.fast_size + config.model.mtrnn.slow_size
@@ -127,7 +129,8 @@ def load_model(directory: Path | str, *, device: torch.device | str | None = Non
                modalities: Modalities | None = None) -> TrainedModel:
     """Read a model directory, checking every file; ``modalities`` (if given) must match.
 
-    ``device`` defaults to the configuration's (``auto``: CUDA when present).
+    ``device`` defaults to the configuration's (``auto``: CUDA when present); a CUDA device this
+    machine lacks (a model trained elsewhere) falls back to the CPU.
     """
     directory = Path(directory)
     if not directory.is_dir():
@@ -138,14 +141,19 @@ def load_model(directory: Path | str, *, device: torch.device | str | None = Non
     if modalities is not None and modalities != config.model.modalities:
         raise ModelFormatError(f"{directory / MODEL_JSON}: field 'modalities' is "
                                f"{config.model.modalities.label}, expected {modalities.label}")
+    try:
+        expected = expected_weight_shapes(config, sequence_count)
+    except RuntimeError as error:  # layer sizes beyond what any tensor can hold
+        raise ModelFormatError(f"{directory / MODEL_JSON}: field 'config.model.cae': sizes no "
+                               f"network can have ({first_line(error)[:120]})") from None
     tensors, metadata = read_tensors(directory / WEIGHTS)
-    _check_tensors(tensors, metadata, expected_weight_shapes(config, sequence_count),
-                   directory / WEIGHTS)
+    _check_tensors(tensors, metadata, expected, directory / WEIGHTS)
     table = tensors["latent.initial_slow_states"]
     latent_codes = _read_latent_codes(directory / LATENT_CODES, table)
     curves = _read_curves(directory / CURVES_CSV)
 
-    target = resolve_device(config.train.device) if device is None else torch.device(device)
+    target = _available(resolve_device(config.train.device)) if device is None \
+        else torch.device(device)
     cae = None
     if config.model.modalities.image:
         cae = CAE(config.model.cae, generator=None)
@@ -160,13 +168,42 @@ def load_model(directory: Path | str, *, device: torch.device | str | None = Non
                         latent_codes=latent_codes, data_fingerprint=fingerprint, curves=curves)
 
 
-def _read_model_json(path: Path) -> dict[str, Any]:
+def _available(device: torch.device) -> torch.device:
+    """``device``, or the CPU for a CUDA device this machine lacks (a model trained elsewhere)."""
+    if device.type == "cuda" and not (torch.cuda.is_available() and
+                                      (device.index or 0) < torch.cuda.device_count()):
+        return torch.device("cpu")
+    return device
+
+
+def _read_text(path: Path) -> str:
+    """A text file's contents, or `ModelFormatError` naming it (missing, a folder, not UTF-8)."""
     if not path.is_file():
         raise ModelFormatError(f"{path}: missing")
     try:
-        document = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ModelFormatError(f"{path}: not UTF-8 text ({error.reason} at byte "
+                               f"{error.start})") from None
+    except OSError as error:
+        raise ModelFormatError(f"{path}: unreadable ({first_line(error)})") from None
+
+
+def _read_csv(path: Path) -> list[list[str]]:
+    try:
+        return list(csv.reader(io.StringIO(_read_text(path))))
+    except csv.Error as error:
+        raise ModelFormatError(f"{path}: not valid CSV ({first_line(error)})") from None
+
+
+def _read_model_json(path: Path) -> dict[str, Any]:
+    text = _read_text(path)
+    try:
+        document = json.loads(text)
+    except json.JSONDecodeError as error:
         raise ModelFormatError(f"{path}: not valid JSON ({error})") from None
+    except RecursionError:
+        raise ModelFormatError(f"{path}: not valid JSON (nested too deeply)") from None
     if not isinstance(document, dict):
         raise ModelFormatError(f"{path}: must hold a JSON object")
     return document
@@ -180,19 +217,19 @@ def _parse_model_json(document: dict[str, Any], path: Path
         return document[name]
 
     if field("format") != FORMAT_NAME:
-        raise ModelFormatError(f"{path}: field 'format' is {document['format']!r}, expected "
-                               f"{FORMAT_NAME!r}")
+        raise ModelFormatError(f"{path}: field 'format' is {shown(document['format'])}, "
+                               f"expected {FORMAT_NAME!r}")
     version = field("format_version")
-    if version != FORMAT_VERSION:
-        raise ModelFormatError(f"{path}: field 'format_version' is {version!r}, this version "
-                               f"of toolsense reads {FORMAT_VERSION}")
+    if type(version) is not int or version != FORMAT_VERSION:
+        raise ModelFormatError(f"{path}: field 'format_version' is {shown(version)}, this "
+                               f"version of toolsense reads {FORMAT_VERSION}")
     try:
         config = RunConfig.from_dict(field("config"))
     except ConfigError as error:
         raise ModelFormatError(f"{path}: {error}") from None
     if field("modalities") != config.model.modalities.label:
-        raise ModelFormatError(f"{path}: field 'modalities' is {document['modalities']!r} but "
-                               f"the configuration says {config.model.modalities.label!r}")
+        raise ModelFormatError(f"{path}: field 'modalities' is {shown(document['modalities'])} "
+                               f"but the configuration says {config.model.modalities.label!r}")
     layout = [[block.name, block.start, block.stop] for block in config.model.io_layout]
     if field("io_layout") != layout:
         raise ModelFormatError(f"{path}: field 'io_layout' does not match the configuration's "
@@ -204,7 +241,7 @@ def _parse_model_json(document: dict[str, Any], path: Path
         raise ModelFormatError(f"{path}: field {error}") from None
     data = field("training_data")
     if not isinstance(data, dict) or set(data) != {"sequence_count", "fingerprint"} or \
-            not isinstance(data["sequence_count"], int) or data["sequence_count"] < 1 or \
+            type(data["sequence_count"]) is not int or data["sequence_count"] < 1 or \
             not isinstance(data["fingerprint"], str):
         raise ModelFormatError(f"{path}: field 'training_data' must hold a positive "
                                f"'sequence_count' and a 'fingerprint' string")
@@ -215,13 +252,13 @@ def _check_tensors(tensors: dict[str, Tensor], metadata: dict[str, str],
                    expected: dict[str, tuple[int, ...]], path: Path) -> None:
     if metadata.get("format_version") != str(FORMAT_VERSION):
         raise ModelFormatError(f"{path}: metadata 'format_version' is "
-                               f"{metadata.get('format_version')!r}, expected {FORMAT_VERSION}")
+                               f"{shown(metadata.get('format_version'))}, expected {FORMAT_VERSION}")
     missing = sorted(set(expected) - set(tensors))
     if missing:
         raise ModelFormatError(f"{path}: tensor '{missing[0]}' is missing")
     extra = sorted(set(tensors) - set(expected))
     if extra:
-        raise ModelFormatError(f"{path}: tensor '{extra[0]}' does not belong to this "
+        raise ModelFormatError(f"{path}: tensor {shown(extra[0])} does not belong to this "
                                f"configuration")
     for name, shape in expected.items():
         tensor = tensors[name]
@@ -248,11 +285,9 @@ def _latent_codes_csv(model: TrainedModel) -> str:
 
 
 def _read_latent_codes(path: Path, table: Tensor) -> tuple[LatentCode, ...]:
-    if not path.is_file():
-        raise ModelFormatError(f"{path}: missing")
     count, slow = table.shape
     header = ["index", "name", "ingredient", "amount", *[f"cs0_{i}" for i in range(slow)]]
-    rows = list(csv.reader(io.StringIO(path.read_text())))
+    rows = _read_csv(path)
     if not rows or rows[0] != header:
         raise ModelFormatError(f"{path}: header must be {','.join(header)}")
     if len(rows) - 1 != count:
@@ -289,9 +324,7 @@ def _curves_csv(curves: TrainingCurves) -> str:
 
 
 def _read_curves(path: Path) -> TrainingCurves:
-    if not path.is_file():
-        raise ModelFormatError(f"{path}: missing")
-    rows = list(csv.reader(io.StringIO(path.read_text())))
+    rows = _read_csv(path)
     if not rows or tuple(rows[0]) != CURVE_COLUMNS:
         raise ModelFormatError(f"{path}: header must be {','.join(CURVE_COLUMNS)}")
     columns: dict[str, tuple[list[float], list[float]]] = {"cae": ([], []), "mtrnn": ([], [])}

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from toolsense.messages import finite_number, shown
 from toolsense.model.config import IOBlock
 
 SCALED_LOW = -0.9
@@ -77,9 +78,9 @@ class MinMaxScaler:
         bounds = []
         for key in ("lower", "upper"):
             values = data[key]
-            if not isinstance(values, list) or len(values) != size or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-                raise ValueError(f"{where}.{key}: must be a list of {size} numbers")
+            if not isinstance(values, list) or len(values) != size or any(
+                    finite_number(v) is None for v in values):
+                raise ValueError(f"{where}.{key}: must be a list of {size} finite numbers")
             bounds.append(np.asarray(values, dtype=np.float64))
         try:
             return cls(lower=bounds[0], upper=bounds[1])
@@ -109,9 +110,9 @@ class IONormalizer:
     def from_dict(cls, data: Any, layout: Sequence[IOBlock], where: str) -> IONormalizer:
         expected = {block.name: block.size for block in layout if block.name != "image"}
         if not isinstance(data, dict) or set(data) != set(expected):
-            found = sorted(data) if isinstance(data, dict) else data
+            found = sorted(data, key=str) if isinstance(data, dict) else data
             raise ValueError(f"{where}: must have bounds for exactly {sorted(expected)}, "
-                             f"got {found}")
+                             f"got {shown(found)}")
         return cls(scalers={name: MinMaxScaler.from_dict(data[name], size, f"{where}.{name}")
                             for name, size in expected.items()})
 
