@@ -53,6 +53,10 @@ CARRY_HEIGHT = 0.16  # working point above the pot bottom / bowl while carrying 
 # 1 cm above it, or it resists the sweep until the fingers give and the ladle is wrenched out.
 DEEP_BED_ML = 450.0
 LIP_PRESS_SHALLOW, LIP_PRESS_DEEP = 0.004, -0.01
+TURNER_DIG_DEG = -6.0  # the blade's tip a little down, onto the bottom, while sliding under a block
+# The turner lifts and carries its blade tipped up toward the handle, so a block that rolls (corn)
+# or slides rolls back against the blade's neck instead of off its tip.
+TURNER_CARRY_DEG = 0.0
 
 
 @dataclass(frozen=True)
@@ -100,15 +104,16 @@ def _yaw_of(quat: np.ndarray) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def block_slide(kitchen: Kitchen, rng: np.random.Generator) -> tuple[int, np.ndarray, np.ndarray, float]:
+def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0) -> tuple[int, np.ndarray, np.ndarray, float]:
     """(block, start, end, yaw) of the turner's slide: blade-centre positions (x, y) and tool yaw.
 
     The blade slides along its own length (the grasp resists that push with the pads' normals),
     so the slide's direction is the tool's yaw, -120 to 180 deg (the wrist's reach). For each
     block on the bottom and each candidate direction, the blade should start with its tip 6 mm
     short of the block's near edge and its heel clear of the pot's wall, and end with its tip
-    beyond the block's middle; the choice comes closest to both. The slide ends with the tip at
-    the far wall, which stops the block so the blade gets under it.
+    beyond the block's middle; the choice comes closest to both (``rank`` 1, 2, ...: the next
+    best, for when the best is out of the arm's reach). The slide ends with the tip at the far
+    wall, which stops the block so the blade gets under it.
     """
     lay = kitchen.layout
     centre = np.array(lay.pot_center)
@@ -116,7 +121,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator) -> tuple[int, np.nda
     on_bottom = np.flatnonzero(positions[:, 2] < positions[:, 2].min() + 0.01)
     length, width = TURNER_BLADE
     sx, sy, _ = kitchen.ingredient.block_size
-    best: tuple[float, int, float, float, float, np.ndarray] | None = None
+    candidates: list[tuple[float, int, float, float, float, np.ndarray]] = []
     for body_index in on_bottom:
         offset = positions[body_index, :2] - centre
         block_yaw = _yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{body_index}").id])
@@ -134,11 +139,11 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator) -> tuple[int, np.nda
             heel = max(wanted_heel, -reach)
             short_of_centre = max(0.0, along + 0.01 - (reach - 0.004))  # the tip must end beyond the block's middle
             score = (heel - wanted_heel) + 2.0 * short_of_centre + 0.0005 * abs(yaw)
-            if best is None or score < best[0]:
-                best = (score, int(body_index), yaw, heel, reach - 0.004, offset - along * direction)
-    if best is None:
-        raise ValueError("no block lies on the pot's bottom where a turner could slide under it")
-    _, target, yaw, heel, tip_end, perpendicular = best
+            candidates.append((score, int(body_index), yaw, heel, reach - 0.004, offset - along * direction))
+    if not candidates:
+        raise IKError("no block lies on the pot's bottom where a turner could slide under it")
+    candidates.sort(key=lambda candidate: candidate[0])
+    _, target, yaw, heel, tip_end, perpendicular = candidates[min(rank, len(candidates) - 1)]
     yaw += math.radians(rng.uniform(-3.0, 3.0))
     direction = np.array([-math.sin(yaw), math.cos(yaw)])
     start = centre + perpendicular + direction * (heel + length / 2 + rng.uniform(0.0, 0.003))
@@ -178,7 +183,7 @@ class Demonstrator:
         px, py = kitchen.layout.pot_center
         target, yaw = None, 0.0
         if tool == "turner" and kitchen.ingredient.kind is Kind.BLOCK:
-            target, start, end, yaw = block_slide(kitchen, rng)
+            start = end = np.array([px, py])  # aimed in ``plan``, where the block lies once the turner is off the rack
         elif tool == "turner":  # the wrong tool for grains: slide it across the pot all the same
             start, end = np.array([px, py - 0.04]), np.array([px, py + 0.045])
         else:
@@ -194,19 +199,26 @@ class Demonstrator:
             pour = -40.0 + rng.uniform(-4.0, 4.0)  # the opening faces 20 deg below horizontal
         else:
             # the turner's: the blade's tip a little down, onto the bottom
-            dig = -40.0 + rng.uniform(-2.0, 2.0) if wrong else -6.0 + rng.uniform(-1.0, 1.0)
+            dig = -40.0 + rng.uniform(-2.0, 2.0) if wrong else TURNER_DIG_DEG + rng.uniform(-1.0, 1.0)
             pour = math.degrees(LEVEL_TILT["turner"]) - 52.0 + rng.uniform(-3.0, 3.0)  # blade 52 deg tip down
         pour_yaw = 30.0 + rng.uniform(-3.0, 3.0)
-        carry = rng.uniform(-2.0, 2.0)
+        carry = rng.uniform(-2.0, 2.0) + (TURNER_CARRY_DEG if tool == "turner" else 0.0)
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
                            round(carry, 2), round(pour, 2), round(pour_yaw, 2), round(float(start[0]), 4), round(float(start[1]), 4),
                            round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2),
                            1000.0 * (LIP_PRESS_DEEP if kitchen.amount >= DEEP_BED_ML else LIP_PRESS_SHALLOW), target,
                            round(float(rng.uniform(0.93, 1.07)), 3))
 
+    def _aim_slide(self, kitchen: Kitchen, choices: DemoChoices, rank: int) -> DemoChoices:
+        target, start, end, yaw = block_slide(kitchen, self.rng, rank)
+        return dataclasses.replace(choices, approach_x=round(float(start[0]), 4), approach_y=round(float(start[1]), 4),
+                                   end_x=round(float(end[0]), 4), end_y=round(float(end[1]), 4),
+                                   yaw_deg=round(math.degrees(yaw), 2), target_body=target)
+
     # --- motion -----------------------------------------------------------------------------
 
     def segments(self, kitchen: Kitchen, c: DemoChoices) -> list[Segment]:
+        """The motion after the tool is off the rack: pick up, carry, pour, come home."""
         lay = kitchen.layout
         tool, g, s = c.tool, c.grip, c.speed
         level = LEVEL_TILT[tool]
@@ -222,7 +234,7 @@ class Demonstrator:
         def wp(duration: float, x: float, y: float, z: float, tilt: float, yaw_: float = 0.0) -> Segment:
             return Segment(duration * s, grip_pose_for_tool(tool, np.array([x, y, z]), tilt, yaw_), 0.0, g)
 
-        out = pick_from_rack(lay, tool, g, speed=s)
+        out: list[Segment] = []
         if tool == "ladle":
             scoop = dataclasses.replace(self.scoop, dig_tilt=dig, start=c.approach_y - lay.pot_center[1],
                                         end=c.end_y - lay.pot_center[1], press=c.lip_press_mm / 1000.0)
@@ -235,7 +247,7 @@ class Demonstrator:
                 low(2.5, c.approach_x, c.approach_y, rim + 0.03, dig, yaw),  # over the pot, lined up
                 low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
                 low(3.0, c.end_x, c.end_y, press, dig, yaw),  # slide under the block, against the wall
-                low(1.2, c.end_x, c.end_y, bottom + 0.01, level + math.radians(6.0), yaw),  # tip up
+                low(1.2, c.end_x, c.end_y, bottom + 0.01, level + math.radians(max(6.0, c.carry_tilt_deg)), yaw),  # tip up
             ]
             end_x, end_y = c.end_x, c.end_y
         lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])
@@ -267,11 +279,18 @@ class Demonstrator:
         sweeps close to the right arm's limits); the demonstrator then draws again, as a person
         would adjust, up to ``attempts`` times.
         """
+        hz = kitchen.config.control_hz
         for attempt in range(attempts):
             choices = self.choose(kitchen)
             try:
-                actions = plan(self.ik(kitchen), kitchen.arm_angles, kitchen.command[6], kitchen.command[7],
-                               self.segments(kitchen, choices), kitchen.config.control_hz)
+                rack = plan(self.ik(kitchen), kitchen.arm_angles, kitchen.command[6], kitchen.command[7],
+                            pick_from_rack(kitchen.layout, choices.tool, choices.grip, speed=choices.speed), hz)
+                if choices.tool == "turner" and kitchen.ingredient.kind is Kind.BLOCK:
+                    with kitchen.lookahead(rack):  # a block may still be rolling: aim where it lies then
+                        choices = self._aim_slide(kitchen, choices, rank=attempt)
+                last = rack[-1]
+                rest = plan(self.ik(kitchen), last[:6], last[6], last[7], self.segments(kitchen, choices), hz)
+                actions = np.concatenate([rack, rest])
                 break
             except IKError:
                 if attempt == attempts - 1:

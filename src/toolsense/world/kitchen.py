@@ -8,9 +8,12 @@ each 100 ms control step averaged; joints and camera are read once per control s
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Iterator
 
 import mujoco
 import numpy as np
@@ -188,6 +191,32 @@ class Kitchen:
         self._command = np.asarray(command, dtype=float).copy()
         self._apply_command(self._command)
         mujoco.mj_forward(self.model, self.data)
+
+    @contextmanager
+    def lookahead(self, actions: np.ndarray) -> Iterator["Kitchen"]:
+        """Inside the block, the kitchen as it will be after ``actions``; afterwards, as it was.
+
+        For a planner that must aim at where things will lie when it gets there (a block still
+        rolling after the stirring), as a person watching the pot would. Nothing is rendered or
+        sensed; the simulation after the block is exactly the one without it (same state, same
+        command, same counters).
+        """
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        command, steps, timings = self._command.copy(), self.steps, dataclasses.replace(self.timings)
+        warnings = [(w.lastinfo, w.number) for w in self.data.warning]
+        try:
+            for action in np.asarray(actions, dtype=float):
+                target = self.clip_action(action)
+                self._advance_sampled(self._command, target)
+                self._command = target
+            yield self
+        finally:
+            self.restore(state, command)
+            self.steps, self.timings = steps, timings
+            for warning, (lastinfo, number) in zip(self.data.warning, warnings):
+                warning.lastinfo, warning.number = lastinfo, number
 
     def set_ingredient_positions(self, positions: np.ndarray) -> None:
         """Put ingredient bodies at ``positions`` (N, 3), at rest: for building test situations."""
