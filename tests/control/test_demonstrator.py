@@ -1,8 +1,6 @@
 """The scripted demonstrator: its choices follow the ingredient, and its trials are judged.
 
-These are planning tests. The demonstrator does not yet transfer the ingredient in this world
-(benchmarks/demo_success.py measures it), so trial tests, which would pass for wrong variants
-only because nothing succeeds, wait until the correct variant works.
+These are planning tests; whole judged trials are in ``test_demonstrator_trials.py``.
 """
 
 from __future__ import annotations

@@ -19,8 +19,9 @@ Choices, all derived from the ingredient's properties and state, with seeded nat
 
 Variants (by name) that must fail, to show the properties matter: ``wrong_tool`` (the other
 tool), ``weak_grip`` (a grip fit for the lightest load only), ``wrong_tilt`` (each tool picks up
-with the other's tilt: a nearly level ladle cup dragged through the bed, a turner blade driven
-steeply tip-down into the bottom).
+the wrong way for its load: a nearly level ladle cup dragged through the bed, which collects
+nothing; a turner that slides under the block as it should but lifts and carries it with its blade
+tipped 40 deg tip-down, past any block's friction angle, so the block slides off).
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ TURNER_DIG_DEG = -6.0  # the blade's tip a little down, onto the bottom, while s
 # The turner lifts and carries its blade tipped up toward the handle, so a block that rolls (corn)
 # or slides rolls back against the blade's neck instead of off its tip.
 TURNER_CARRY_DEG = 0.0
+WRONG_TURNER_CARRY_DEG = -40.0  # wrong_tilt: tan(40 deg) = 0.84, beyond every block's friction
 
 
 @dataclass(frozen=True)
@@ -193,16 +195,17 @@ class Demonstrator:
             if self.variant == "wrong_tilt":  # a nearly level cup can only be dragged where the arm reaches it
                 start, end = np.array([x, py + 0.02]), np.array([x, py + 0.035])
         deep = math.degrees(self.scoop.dig_tilt - LEVEL_TILT["ladle"])  # the ladle's: its cup faces forward
-        wrong = self.variant == "wrong_tilt"  # each tool picks up with the other's tilt
+        wrong = self.variant == "wrong_tilt"  # the tool tipped the wrong way for its load
         if tool == "ladle":
             dig = -6.0 + rng.uniform(-1.0, 1.0) if wrong else deep + rng.uniform(-2.0, 2.0)
             pour = -40.0 + rng.uniform(-4.0, 4.0)  # the opening faces 20 deg below horizontal
         else:
-            # the turner's: the blade's tip a little down, onto the bottom
-            dig = -40.0 + rng.uniform(-2.0, 2.0) if wrong else TURNER_DIG_DEG + rng.uniform(-1.0, 1.0)
+            dig = TURNER_DIG_DEG + rng.uniform(-1.0, 1.0)
             pour = math.degrees(LEVEL_TILT["turner"]) - 52.0 + rng.uniform(-3.0, 3.0)  # blade 52 deg tip down
         pour_yaw = 30.0 + rng.uniform(-3.0, 3.0)
         carry = rng.uniform(-2.0, 2.0) + (TURNER_CARRY_DEG if tool == "turner" else 0.0)
+        if wrong and tool == "turner":
+            carry += WRONG_TURNER_CARRY_DEG
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
                            round(carry, 2), round(pour, 2), round(pour_yaw, 2), round(float(start[0]), 4), round(float(start[1]), 4),
                            round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2),

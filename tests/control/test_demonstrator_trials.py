@@ -1,0 +1,65 @@
+"""Whole trials, small scale: the demonstrator serves, and each deliberately wrong variant fails.
+
+Full-scale figures (every catalogue ingredient, both amounts, several seeds) come from
+``benchmarks/demo_success.py``; here one seed per case, a short stirring (30 steps) and no
+rendering keep the test to seconds per trial. Each wrong variant must fail, and at the stage its
+mistake should show at, while the correct variant of the same trial succeeds: so a failure is the
+property's doing, not a broken world.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import toolsense  # noqa: F401
+from toolsense.control.demonstrator import Demonstrator
+from toolsense.world import Kitchen, default_catalogue, world_preset
+from toolsense.world.judge import StageRecord, TrialMonitor
+
+SEED = 0
+
+
+@pytest.fixture(scope="module")
+def catalogue():
+    return default_catalogue()
+
+
+@pytest.fixture(scope="module")
+def world():
+    return world_preset("quick").replace(render=False, stir_steps=30)
+
+
+def _trial(kitchen: Kitchen, variant: str) -> StageRecord:
+    kitchen.reset(SEED)
+    for t in range(kitchen.config.stir_steps):
+        kitchen.step(kitchen.stir_action(t))
+    kitchen.remove_spatula()
+    actions, _ = Demonstrator(np.random.default_rng(SEED), variant).plan(kitchen)
+    monitor = TrialMonitor(kitchen)
+    for action in actions:
+        kitchen.step(action)
+        monitor.observe()
+    return monitor.verdict()
+
+
+def _failed_stage(record: StageRecord) -> str:
+    return record.failure.split(":")[0]
+
+
+@pytest.mark.parametrize("name, amount, wrong", [
+    ("bread", 1, {"wrong_tool": "tool_selection", "wrong_tilt": ("picking_up", "pouring")}),
+    ("sesame", 300, {"wrong_tool": "tool_selection", "wrong_tilt": "picking_up"}),
+    # a weak grip matters for heavy loads: the heaviest block
+    ("tofu", 1, {"weak_grip": ("tool_grasping", "picking_up", "pouring")}),
+])
+def test_the_correct_demonstration_serves_and_each_wrong_one_fails(catalogue, world, name, amount, wrong):
+    kitchen = Kitchen(catalogue[name], amount, world)
+    correct = _trial(kitchen, "correct")
+    assert correct.success, f"{name}: the correct demonstration failed: {correct.failure}"
+    for variant, stages in wrong.items():
+        record = _trial(kitchen, variant)
+        assert not record.success, f"{name}: {variant} succeeded"
+        stages = (stages,) if isinstance(stages, str) else stages
+        assert _failed_stage(record) in stages, f"{name}: {variant} failed at an unexpected stage: {record.failure}"
+    kitchen.close()
