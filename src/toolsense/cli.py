@@ -205,6 +205,47 @@ def run(
     typer.echo(f"trial record: {out / (stem + '.json')}")
 
 
+@app.command()
+def evaluate(
+    model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
+    out: Path = typer.Option(..., help="study folder (created; a rerun resumes it)"),
+    trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
+    seeds: int = typer.Option(2, min=1, help="seeds per ingredient and amount"),
+    conditions: str = typer.Option("fast,mean", help="latent search per condition: fast | paper | mean (no perception)"),
+    preset: str = typer.Option("quick", help="world preset"),
+    workers: int = typer.Option(2, min=1, help="worker processes"),
+    ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
+) -> None:
+    """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
+    from rich.progress import Progress
+
+    from .experiments.evaluate import CONDITIONS, EvaluateSettings, default_trials, evaluate as run_evaluate
+    from .model import ModelFormatError, load_model
+    from .world import IngredientError, WorldConfigError, world_preset
+
+    chosen = tuple(c.strip() for c in conditions.split(",") if c.strip())
+    unknown = [c for c in chosen if c not in CONDITIONS]
+    if unknown or not chosen:
+        _fail(f"--conditions: unknown {unknown or conditions!r}; known: {', '.join(CONDITIONS)}")
+    file = str(ingredients_file) if ingredients_file else None
+    try:
+        world_preset(preset)
+        load_model(model)  # refuse a bad model folder here, not in every worker
+        specs = default_trials(trials, seeds, file)
+    except (IngredientError, WorldConfigError, ModelFormatError) as error:
+        _fail(str(error))
+    with Progress() as progress:
+        task = progress.add_task("trials", total=len(specs) * len(chosen))
+        summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=EvaluateSettings(world_preset=preset),
+                               ingredients_file=file, progress=lambda line: (progress.console.print(line),
+                                                                              progress.advance(task)))
+    for condition, result in summary["conditions"].items():
+        stages = result["stages"]
+        cells = ", ".join(f"{stage} {stages[stage]['successes']}/{result['valid']}" for stage in stages)
+        typer.echo(f"{condition}: {cells} ({result['invalid']} invalid)")
+    typer.echo(f"records and summary in {out}")
+
+
 @dataset_app.command("info")
 def dataset_info(folder: Path) -> None:
     """Summarise a dataset: episodes per ingredient and amount, steps, image size, attempts."""

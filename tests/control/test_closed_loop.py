@@ -10,36 +10,18 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 import toolsense  # noqa: F401
+from tiny_model import tiny_trained_model
 from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings
-from toolsense.data.recording import record_episode
-from toolsense.experiments.datasets import load_sequences
-from toolsense.data.episodes import write_episode
-from toolsense.model.config import preset
-from toolsense.model.training import train_model
 from toolsense.perception import SearchSettings
-from toolsense.world import Kitchen, default_catalogue, world_preset
-
-
-def still(kitchen: Kitchen):
-    return np.repeat(kitchen.command[None], kitchen.config.motion_steps, axis=0), {"policy": "still"}
+from toolsense.world import Kitchen, default_catalogue
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
-    torch.set_num_threads(1)
-    world = world_preset("tiny").replace(stir_steps=10, motion_steps=6)
-    catalogue = default_catalogue()
-    data = tmp_path_factory.mktemp("data")
-    for name, amount in (("rice", 300), ("bread", 1)):
-        episode, _ = record_episode(Kitchen(catalogue[name], amount, world), seed=0, planner=still)
-        write_episode(data / f"{name}_{amount}_rep0.h5", episode)
-    config = preset("tiny")
-    sequences = load_sequences(data, config.model.cae.image_height, config.model.cae.image_width)
-    model = train_model(sequences, config, tmp_path_factory.mktemp("model"))
-    return model, world, catalogue
+    model, world = tiny_trained_model(tmp_path_factory.mktemp("tiny"))
+    return model, world, default_catalogue()
 
 
 def test_one_trial_runs_both_parts_and_is_judged(setup):

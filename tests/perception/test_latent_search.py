@@ -58,3 +58,14 @@ def test_bad_settings_and_observations_are_refused(trained):
         search_latent(model, np.zeros((5, 3)))
     with pytest.raises(SearchError, match="NaN"):
         search_latent(model, np.full((5, model.config.model.io_size), np.nan))
+
+
+def test_mean_mode_ignores_what_was_sensed(trained):
+    """The no-perception baseline: the same Cs(0) whatever the observations, the training mean."""
+    model, sequences = trained
+    table = model.initial_slow_states()
+    first = search_latent(model, generated_from(model, table[0], sequences[0], steps=20), SearchSettings(mode="mean"))
+    other = search_latent(model, generated_from(model, table[1], sequences[1], steps=20), SearchSettings(mode="mean"))
+    np.testing.assert_allclose(first.slow_state, table.mean(dim=0).numpy(), atol=1e-6)
+    np.testing.assert_array_equal(first.slow_state, other.slow_state)
+    assert first.iterations == 0 and first.loss > 0

@@ -7,7 +7,9 @@ over the active perception steps with respect to Cs(0) alone. Two modes:
 - ``paper``: plain gradient descent from Cs(0) = 0 for a fixed number of iterations (10,000 in the
   paper; its step size is not given, so ``paper_learning_rate`` is our choice, a setting);
 - ``fast``: score every training sequence's learned Cs(0) in one batched forward pass, refine
-  the best few together with Adam, stop when the best loss stops improving.
+  the best few together with Adam, stop when the best loss stops improving;
+- ``mean``: no search at all, Cs(0) = the mean of the training latents — the baseline *without*
+  active perception: whatever the model then does, it did not learn from what it sensed.
 
 Both return the Cs(0) found, the loss curve, and the loss of every training latent (how familiar
 the ingredient looks: a low minimum means it resembles a trained one).
@@ -23,7 +25,7 @@ import torch
 
 from ..model.trained import TrainedModel
 
-MODES = ("paper", "fast")
+MODES = ("paper", "fast", "mean")
 
 
 class SearchError(ValueError):
@@ -85,6 +87,12 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
     with torch.no_grad():
         training_losses = model.perception_losses(table, target).cpu().numpy()
     slow = table.shape[1]
+    if settings.mode == "mean":
+        mean = table.mean(dim=0, keepdim=True)
+        with torch.no_grad():
+            loss = float(model.perception_losses(mean, target)[0])
+        return SearchResult(mean[0].detach().cpu().numpy().copy(), loss, [loss], training_losses, 0,
+                            time.perf_counter() - start, settings.mode)
     if settings.mode == "paper":
         candidates = torch.zeros(1, slow, device=model.device, requires_grad=True)
         optimizer = torch.optim.SGD([candidates], lr=settings.paper_learning_rate)

@@ -1,0 +1,209 @@
+"""Closed-loop trials of a trained model, many at once: the measurement behind every experiment.
+
+A study is a list of trials (ingredient, amount, seed) run under one or more *conditions*: the
+latent search that sets Cs(0) — ``fast`` or ``paper`` (active perception) or ``mean`` (the baseline
+without it: the mean training latent, whatever was sensed). Every trial writes its record as JSON
+under ``OUT/<condition>/`` (atomically), so re-running the same command skips finished trials and
+an interrupted study resumes where it stopped. Records hold no wall-clock times, so the same
+command with the same seeds writes byte-identical records; times go to the summary.
+
+Unstable physics (NaN, a body shot off, solver warnings) makes a trial *invalid*, not failed: it
+is retried with the next derived seed up to ``invalid_retries`` times (the seeds tried are in the
+record), and a trial that never ran cleanly is counted apart from successes and failures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from ..atomic import atomic_path
+from ..world import default_catalogue, world_preset
+from ..world.judge import STAGES
+
+CONDITIONS = ("fast", "paper", "mean")
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    ingredient: str
+    amount: float
+    seed: int
+
+    @property
+    def stem(self) -> str:
+        return f"{self.ingredient.replace(' ', '_')}_{self.amount:g}_seed{self.seed}"
+
+
+@dataclass(frozen=True)
+class EvaluateSettings:
+    world_preset: str = "quick"
+    invalid_retries: int = 2
+    seed_stride: int = 1000  # an invalid trial's retry k runs with seed + k * seed_stride
+
+
+def trial_specs(catalogue_names: list[str], amounts: dict[str, list[float]], seeds: list[int]) -> list[TrialSpec]:
+    return [TrialSpec(name, float(amount), seed) for name in catalogue_names for amount in amounts[name] for seed in seeds]
+
+
+def record_path(out: Path, condition: str, spec: TrialSpec) -> Path:
+    return out / condition / f"{spec.stem}.json"
+
+
+def _read_record(path: Path) -> dict[str, Any] | None:
+    """A finished trial's record, or None if absent or unreadable (then it is run again)."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and "status" in record else None
+
+
+def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings: EvaluateSettings, out: str,
+               ingredients_file: str | None) -> list[dict[str, Any]]:
+    """Worker: one (condition, ingredient, amount) group; loads the model and builds the kitchen once."""
+    import torch
+
+    from ..control.closed_loop import ClosedLoop, LoopSettings
+    from ..model import load_model
+    from ..perception import SearchSettings
+    from ..world import Kitchen
+    from ..world.kitchen import WorldUnstableError
+
+    torch.set_num_threads(1)
+    model = load_model(model_dir)
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode=condition)))
+    ingredient = default_catalogue(ingredients_file)[specs[0].ingredient]
+    kitchen = Kitchen(ingredient, specs[0].amount, world_preset(settings.world_preset).replace(render=model.config.model.modalities.image))
+    results = []
+    for spec in specs:
+        invalid: list[dict[str, Any]] = []
+        document: dict[str, Any] | None = None
+        timing: dict[str, float] = {}
+        for retry in range(settings.invalid_retries + 1):
+            seed = spec.seed + retry * settings.seed_stride
+            try:
+                trial = loop.run(kitchen, seed)
+            except WorldUnstableError as error:
+                invalid.append({"seed": seed, "reason": str(error)})
+                continue
+            record = trial.to_dict()
+            timing = {"search_seconds": record.pop("search_seconds"), "step_ms": record.pop("step_ms")}
+            document = {"status": "valid", "condition": condition, "requested_seed": spec.seed, **record,
+                        "invalid_attempts": invalid}
+            break
+        if document is None:
+            document = {"status": "invalid", "condition": condition, "ingredient": spec.ingredient,
+                        "amount": spec.amount, "requested_seed": spec.seed, "invalid_attempts": invalid}
+        with atomic_path(record_path(Path(out), condition, spec)) as tmp:
+            tmp.write_text(json.dumps(document, indent=2, sort_keys=True))
+        results.append({"document": document, "timing": timing})
+    kitchen.close()
+    return results
+
+
+def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], conditions: tuple[str, ...] = ("fast",),
+             *, workers: int = 2, settings: EvaluateSettings = EvaluateSettings(), ingredients_file: str | None = None,
+             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run every (condition, trial) not yet recorded under ``out``; return and write the summary."""
+    out = Path(out)
+    for condition in conditions:
+        if condition not in CONDITIONS:
+            raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+    groups: dict[tuple[str, str, float], list[TrialSpec]] = {}
+    for condition in conditions:
+        for spec in specs:
+            if _read_record(record_path(out, condition, spec)) is None:
+                groups.setdefault((condition, spec.ingredient, spec.amount), []).append(spec)
+    timings: list[dict[str, float]] = []
+    if groups:
+        # spawn, not fork: each worker opens its own OpenGL context for the camera
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(groups))), mp_context=context) as pool:
+            futures = [pool.submit(_run_group, str(model_dir), condition, group, settings, str(out), ingredients_file)
+                       for (condition, _, _), group in groups.items()]
+            for future in as_completed(futures):
+                for result in future.result():
+                    timings.append(result["timing"])
+                    if progress is not None:
+                        document = result["document"]
+                        progress(f"{document['condition']} {document['ingredient']} {document['amount']:g} "
+                                 f"seed {document['requested_seed']}: {_outcome(document)}")
+    summary = summarise(out, specs, conditions)
+    if timings:
+        valid = [t for t in timings if t]
+        summary["timing_this_run"] = {
+            "trials": len(valid),
+            "mean_search_seconds": sum(t["search_seconds"] for t in valid) / max(len(valid), 1),
+            "mean_step_ms": sum(t["step_ms"] for t in valid) / max(len(valid), 1),
+        }
+    with atomic_path(out / "summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _outcome(document: dict[str, Any]) -> str:
+    if document["status"] == "invalid":
+        return "invalid (unstable physics)"
+    stages = document["stages"]
+    return "success" if stages["success"] else f"failed: {stages['failure']}"
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate: honest at small counts and near 0 or 1."""
+    if trials == 0:
+        return 0.0, 1.0
+    p = successes / trials
+    denominator = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denominator
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) -> dict[str, Any]:
+    """Per condition: trials, invalid ones, and each stage's successes with Wilson intervals."""
+    summary: dict[str, Any] = {"conditions": {}}
+    for condition in conditions:
+        documents = [d for d in (_read_record(record_path(out, condition, s)) for s in specs) if d is not None]
+        valid = [d for d in documents if d["status"] == "valid"]
+        stages = {}
+        for stage in (*STAGES, "success"):
+            count = sum(bool(d["stages"][stage]) for d in valid)
+            low, high = wilson_interval(count, len(valid))
+            stages[stage] = {"successes": count, "rate": count / len(valid) if valid else 0.0, "wilson95": [low, high]}
+        per_ingredient: dict[str, dict[str, int]] = {}
+        for d in valid:
+            key = f"{d['ingredient']} {d['amount']:g}"
+            entry = per_ingredient.setdefault(key, {"trials": 0, "tool_selection": 0, "success": 0})
+            entry["trials"] += 1
+            entry["tool_selection"] += bool(d["stages"]["tool_selection"])
+            entry["success"] += bool(d["stages"]["success"])
+        summary["conditions"][condition] = {
+            "planned": len(specs), "recorded": len(documents), "valid": len(valid),
+            "invalid": len(documents) - len(valid), "stages": stages, "per_ingredient": per_ingredient,
+            "seeds": sorted({d["requested_seed"] for d in documents}),
+        }
+    return summary
+
+
+def default_trials(set_name: str, seeds: int, ingredients_file: str | None = None) -> list[TrialSpec]:
+    """``trained``: every trained ingredient at both amounts (the paper's training pairs);
+    ``untrained``: every untrained one at its largest amount (600 ml or 1 block, experiment 1);
+    otherwise a comma-separated list of names, each at its listed amounts."""
+    catalogue = default_catalogue(ingredients_file)
+    if set_name == "trained":
+        chosen = catalogue.trained()
+        amounts = {i.name: list(i.amounts) for i in chosen}
+    elif set_name == "untrained":
+        chosen = catalogue.untrained()
+        amounts = {i.name: [max(i.amounts)] for i in chosen}
+    else:
+        chosen = [catalogue[name.strip()] for name in set_name.split(",") if name.strip()]
+        amounts = {i.name: list(i.amounts) for i in chosen}
+    return trial_specs([i.name for i in chosen], amounts, list(range(seeds)))
+

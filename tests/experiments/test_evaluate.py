@@ -1,0 +1,91 @@
+"""Studies of closed-loop trials: recorded per trial, resumable, deterministic, invalid apart."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import toolsense  # noqa: F401
+from tiny_model import tiny_trained_model
+from toolsense.experiments import evaluate as evaluation
+from toolsense.experiments.evaluate import EvaluateSettings, TrialSpec, evaluate, wilson_interval
+from toolsense.model import save_model
+from toolsense.world.kitchen import WorldUnstableError
+
+TINY = EvaluateSettings(world_preset="tiny")
+SPECS = [TrialSpec("rice", 300.0, 0), TrialSpec("bread", 1.0, 1)]
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tiny")
+    model, _ = tiny_trained_model(folder)
+    return save_model(model, folder / "saved")
+
+
+def test_a_study_records_every_trial_resumes_and_repeats_byte_for_byte(model_dir, tmp_path):
+    summary = evaluate(model_dir, tmp_path / "a", SPECS, ("fast", "mean"), workers=2, settings=TINY)
+    for condition in ("fast", "mean"):
+        result = summary["conditions"][condition]
+        assert (result["planned"], result["valid"], result["invalid"]) == (2, 2, 0)
+        assert result["seeds"] == [0, 1]
+        assert set(result["stages"]) == {"tool_selection", "tool_grasping", "picking_up", "pouring", "success"}
+    mean = [json.loads((tmp_path / "a" / "mean" / f"{s.stem}.json").read_text()) for s in SPECS]
+    assert mean[0]["slow_state"] == mean[1]["slow_state"]  # no perception: one Cs(0) for all
+    assert "search_seconds" not in mean[0] and "step_ms" not in mean[0]
+
+    ran_again: list[str] = []
+    evaluate(model_dir, tmp_path / "a", SPECS, ("fast", "mean"), workers=2, settings=TINY, progress=ran_again.append)
+    assert ran_again == []  # everything was already recorded
+
+    evaluate(model_dir, tmp_path / "b", SPECS, ("fast", "mean"), workers=1, settings=TINY)
+    for condition in ("fast", "mean"):
+        for spec in SPECS:
+            name = f"{condition}/{spec.stem}.json"
+            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+def test_unstable_physics_is_retried_and_counted_apart(model_dir, tmp_path, monkeypatch):
+    from toolsense.control.closed_loop import ClosedLoop
+
+    real_run = ClosedLoop.run
+    tried: list[int] = []
+
+    def flaky(self, kitchen, seed, keep_arrays=False):
+        tried.append(seed)
+        if seed in (0, 1000, 2000, 5):  # seed 0 never runs cleanly; seed 5 does on its first retry
+            raise WorldUnstableError(f"a body moves at 99 m/s (seed {seed})")
+        return real_run(self, kitchen, seed, keep_arrays)
+
+    monkeypatch.setattr(ClosedLoop, "run", flaky)
+    specs = [TrialSpec("rice", 300.0, 0), TrialSpec("rice", 300.0, 5)]
+    evaluation._run_group(str(model_dir), "mean", specs, TINY, str(tmp_path), None)
+    assert tried == [0, 1000, 2000, 5, 1005]
+    never = json.loads((tmp_path / "mean" / "rice_300_seed0.json").read_text())
+    assert never["status"] == "invalid" and [a["seed"] for a in never["invalid_attempts"]] == [0, 1000, 2000]
+    retried = json.loads((tmp_path / "mean" / "rice_300_seed5.json").read_text())
+    assert retried["status"] == "valid" and retried["seed"] == 1005 and retried["requested_seed"] == 5
+    summary = evaluation.summarise(tmp_path, specs, ("mean",))["conditions"]["mean"]
+    assert (summary["valid"], summary["invalid"]) == (1, 1)
+
+
+def test_wilson_interval_matches_the_textbook_values():
+    low, high = wilson_interval(43, 60)  # 71.7 %, the paper's best figure over 60 trials
+    assert low == pytest.approx(0.5924, abs=1e-3) and high == pytest.approx(0.8151, abs=1e-3)
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_evaluate_command_refuses_bad_conditions_and_models(model_dir, tmp_path):
+    from typer.testing import CliRunner
+
+    from toolsense.cli import app
+
+    runner = CliRunner()
+    bad = runner.invoke(app, ["evaluate", "--model", str(model_dir), "--out", str(tmp_path), "--conditions", "guess"])
+    assert bad.exit_code == 2 and "guess" in bad.output and "Traceback" not in bad.output
+    missing = runner.invoke(app, ["evaluate", "--model", str(tmp_path / "nope"), "--out", str(tmp_path)])
+    assert missing.exit_code == 2 and "nope" in missing.output
+    assert not (tmp_path / "summary.json").exists()
