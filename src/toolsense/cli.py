@@ -43,7 +43,7 @@ def stir(
     ingredient: str = typer.Option("rice", help="catalogue name"),
     amount: Optional[float] = typer.Option(None, help="ml (particles) or blocks; default: the largest listed"),
     seed: int = typer.Option(0),
-    preset: str = typer.Option("quick", help="world preset: tiny | quick | paper"),
+    preset: str = typer.Option("quick", help="world preset: tiny | smoke | quick | paper"),
     out: Path = typer.Option(Path("runs/stir"), help="output folder"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
 ) -> None:
@@ -89,7 +89,7 @@ app.add_typer(dataset_app, name="dataset")
 @app.command()
 def collect(
     out: Path = typer.Option(..., help="dataset folder (created; a rerun resumes it)"),
-    preset: str = typer.Option("quick", help="tiny | quick | paper"),
+    preset: str = typer.Option("quick", help="tiny | smoke | quick | paper"),
     workers: int = typer.Option(2, min=1, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
     seed: int = typer.Option(0, help="base seed of every trial"),

@@ -148,6 +148,10 @@ WORLD_PRESETS: dict[str, WorldConfig] = {
     # Tests: shorter episodes, coarser particles, small images; same physics model.
     "tiny": WorldConfig(image_width=64, image_height=48, particle_radius_scale=1.3, settle_seconds=0.4,
                         stir_steps=30, motion_steps=40),
+    # End-to-end tests: tiny's sizes with a full-length motion part, the shortest world in which a
+    # demonstration can succeed.
+    "smoke": WorldConfig(image_width=64, image_height=48, particle_radius_scale=1.3, settle_seconds=0.4,
+                         stir_steps=30, motion_steps=292),
     "quick": WorldConfig(),
     # Paper sizes; finer particles cost about 2x (run it on a bigger machine or be patient).
     "paper": WorldConfig(particle_radius_scale=0.8),
