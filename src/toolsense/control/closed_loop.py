@@ -45,6 +45,13 @@ class LoopSettings:
     search: SearchSettings = SearchSettings()
     entry_feedback_rate: float | None = None  # None: the model's generation feedback rate
     judge: JudgeSettings = JudgeSettings()
+    # The finger servos track the commanded opening, squeezing with at most the grip strength, so
+    # a predicted opening a few millimetres short of "closed" (the network's regression error) is
+    # about the handle's own width and squeezes it with next to nothing: the tool slips out. An
+    # opening predicted below this (m; handles are 1 cm thick, the demonstrations open to 6 cm)
+    # is sent as fully closed, leaving the predicted grip strength to set the squeeze. None: sent
+    # as predicted.
+    close_below: float | None = 0.02
 
 
 @dataclass
@@ -114,7 +121,10 @@ class ClosedLoop:
         """The robot command from the network's IO prediction: joints, opening, grip in data units."""
         values = self.model.split_io(prediction[0])
         motor, grip = values["motor"], values["grip"]
-        return np.concatenate([motor[:6], motor[6:7], grip[:1]])
+        opening = motor[6:7].copy()
+        if self.settings.close_below is not None and opening[0] < self.settings.close_below:
+            opening[0] = 0.0
+        return np.concatenate([motor[:6], opening, grip[:1]])
 
     def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
         self.check_world(kitchen)
