@@ -246,6 +246,35 @@ def evaluate(
     typer.echo(f"records and summary in {out}")
 
 
+experiment_app = typer.Typer(no_args_is_help=True, help="The paper's experiments.")
+app.add_typer(experiment_app, name="experiment")
+
+
+@experiment_app.command("latent")
+def experiment_latent(
+    model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
+    out: Path = typer.Option(..., help="folder for latent.json and latent_pca.png"),
+    study: Optional[Path] = typer.Option(None, help="a `toolsense evaluate` folder: plot the Cs(0) its trials found"),
+    condition: str = typer.Option("fast", help="which of the study's conditions to plot"),
+    ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
+) -> None:
+    """PCA of the learned Cs(0): contribution rates, the component that separates the tool, found Cs(0)."""
+    from .experiments.latent import write_latent_experiment
+    from .model import ModelFormatError, load_model
+    from .world import IngredientError
+
+    try:
+        analysis = write_latent_experiment(load_model(model), out, study, condition,
+                                           str(ingredients_file) if ingredients_file else None)
+    except (ModelFormatError, IngredientError) as error:
+        _fail(str(error))
+    rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(analysis.contribution))
+    seps = ", ".join(f"PC{i + 1} {v:.2f}" for i, v in enumerate(analysis.separability))
+    typer.echo(f"contribution: {rates}")
+    typer.echo(f"tool separability (best single threshold): {seps}; the tool lies on PC{analysis.tool_component + 1}")
+    typer.echo(f"{len(analysis.found)} found Cs(0) plotted; figure and numbers in {out}")
+
+
 @dataset_app.command("info")
 def dataset_info(folder: Path) -> None:
     """Summarise a dataset: episodes per ingredient and amount, steps, image size, attempts."""
