@@ -47,11 +47,14 @@ class LoopSettings:
     judge: JudgeSettings = JudgeSettings()
     # The finger servos track the commanded opening, squeezing with at most the grip strength, so
     # a predicted opening a few millimetres short of "closed" (the network's regression error) is
-    # about the handle's own width and squeezes it with next to nothing: the tool slips out. An
-    # opening predicted below this (m; handles are 1 cm thick, the demonstrations open to 6 cm)
-    # is sent as fully closed, leaving the predicted grip strength to set the squeeze. None: sent
-    # as predicted.
+    # about the handle's own width and squeezes it with next to nothing: the tool slips out. So the
+    # gripper is a two-state latch, as robot-learning policies commonly treat it: once the
+    # predicted opening falls below ``close_below`` (m; handles are 1 cm thick, the demonstrations
+    # open to 6 cm to take one) it is sent as fully closed, and the predicted grip strength sets
+    # the squeeze, until the prediction rises above ``open_above``; in between the prediction is
+    # sent as it is while open. ``close_below`` None: every opening is sent as predicted.
     close_below: float | None = 0.02
+    open_above: float = 0.045
 
 
 @dataclass
@@ -95,6 +98,7 @@ class ClosedLoop:
         self.generation_rate = config.mtrnn.feedback_rate_generation
         self.entry_rate = settings.entry_feedback_rate if settings.entry_feedback_rate is not None else self.generation_rate
         self.cae = config.cae
+        self._closed = False  # the gripper latch (see ``LoopSettings.close_below``)
 
     def check_world(self, kitchen: Kitchen) -> None:
         config = kitchen.config
@@ -122,14 +126,20 @@ class ClosedLoop:
         values = self.model.split_io(prediction[0])
         motor, grip = values["motor"], values["grip"]
         opening = motor[6:7].copy()
-        if self.settings.close_below is not None and opening[0] < self.settings.close_below:
-            opening[0] = 0.0
+        if self.settings.close_below is not None:
+            if self._closed and opening[0] > self.settings.open_above:
+                self._closed = False
+            elif opening[0] < self.settings.close_below:
+                self._closed = True
+            if self._closed:
+                opening[0] = 0.0
         return np.concatenate([motor[:6], opening, grip[:1]])
 
     def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
         self.check_world(kitchen)
         config = kitchen.config
         kitchen.reset(seed)
+        self._closed = False
         stirring: list[Observation] = []
         for t in range(config.stir_steps):
             stirring.append(kitchen.step(kitchen.stir_action(t)))
