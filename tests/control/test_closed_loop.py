@@ -71,3 +71,17 @@ def test_run_command_prints_choices_and_writes_the_trial(setup, tmp_path):
     assert (tmp_path / "trial.gif").stat().st_size > 1000
     missing = CliRunner().invoke(app, ["run", "--model", str(tmp_path / "nope"), "--ingredient", "milk"])
     assert missing.exit_code == 2 and "nope" in missing.output and "Traceback" not in missing.output
+
+
+def test_the_gripper_latches_closed_until_the_prediction_clearly_opens(setup, monkeypatch):
+    model, _, _ = setup
+    loop = ClosedLoop(model)
+    predicted = [0.06, 0.03, 0.015, 0.03, 0.04, 0.05, 0.03, 0.01]
+    sent = []
+    for opening in predicted:
+        monkeypatch.setattr(model, "split_io", lambda _, o=opening: {"motor": np.array([0.0] * 6 + [o]),
+                                                                       "grip": np.array([25.0])})
+        sent.append(float(loop.action_from([None])[6]))
+    assert sent == [0.06, 0.03, 0.0, 0.0, 0.0, 0.05, 0.03, 0.0]
+    raw = ClosedLoop(model, LoopSettings(close_below=None))
+    assert float(raw.action_from([None])[6]) == 0.01
