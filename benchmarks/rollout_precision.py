@@ -1,0 +1,64 @@
+"""How precisely a trained model reproduces its own training demonstrations, in the robot's space.
+
+Run by hand:  python benchmarks/rollout_precision.py --model runs/model --data runs/data [--rate 0.8]
+
+For each training sequence: the MTRNN is rolled out from that sequence's learned Cs(0) over its
+recorded observations, mixed with the network's own predictions at the feedback rate (the
+generation rate by default, as in the closed loop), and the predicted joint angles of the motion
+part are turned into grip-point positions (forward kinematics) and compared with the recorded
+ones. Prints median and maximum distance and the mean grip-strength error per sequence, and the
+median over all. Taking a tool off its rack fork needs a few millimetres; a ladle's sweep through
+a 300 ml bed about a centimetre.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+import toolsense  # noqa: F401
+from toolsense.experiments.datasets import load_sequences
+from toolsense.model import load_model
+from toolsense.world.kinematics import ArmIK
+from toolsense.world.scene import KitchenLayout
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", required=True)
+    parser.add_argument("--data", required=True)
+    parser.add_argument("--rate", type=float, default=None, help="feedback rate (default: the model's generation rate)")
+    parser.add_argument("--stir-steps", type=int, default=142, help="where the motion part starts")
+    args = parser.parse_args()
+    torch.set_num_threads(2)
+    model = load_model(args.model)
+    rate = model.config.model.mtrnn.feedback_rate_generation if args.rate is None else args.rate
+    cae = model.config.model.cae
+    sequences = load_sequences(args.data, cae.image_height, cae.image_width)
+    ik = ArmIK(KitchenLayout())
+    table = model.initial_slow_states()
+    medians, grips = [], []
+    print(f"feedback rate {rate}; grip-point error over the motion part (mm), grip-strength error (N)")
+    for index, sequence in enumerate(sequences):
+        io = model.io_matrix(sequence)
+        with torch.no_grad():
+            predicted = model.rollout(table[index:index + 1], io, feedback_rate=rate).predictions[0]
+        ours, recorded = model.split_io(predicted), model.split_io(torch.as_tensor(io))
+        # prediction t is of step t + 1
+        start = args.stir_steps - 1
+        q_ours, q_recorded = ours["motor"][start:, :6], recorded["motor"][start + 1:, :6]
+        errors = np.array([np.linalg.norm(ik.forward(a).position - ik.forward(b).position)
+                           for a, b in zip(q_ours, q_recorded)])
+        grip = float(np.mean(np.abs(ours["grip"][start:, 0] - recorded["grip"][start + 1:, 0])))
+        medians.append(np.median(errors))
+        grips.append(grip)
+        print(f"{model.latent_codes[index].name:>20}: median {1000 * np.median(errors):5.1f}  "
+              f"max {1000 * errors.max():5.1f}  grip {grip:4.1f}")
+    print(f"all {len(sequences)}: median of medians {1000 * np.median(medians):.1f} mm, "
+          f"mean grip error {np.mean(grips):.1f} N")
+
+
+if __name__ == "__main__":
+    main()
