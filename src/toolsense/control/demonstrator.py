@@ -55,9 +55,6 @@ CARRY_HEIGHT = 0.16  # working point above the pot bottom / bowl while carrying 
 DEEP_BED_ML = 450.0
 LIP_PRESS_SHALLOW, LIP_PRESS_DEEP = 0.004, -0.01
 TURNER_DIG_DEG = -6.0  # the blade's tip a little down, onto the bottom, while sliding under a block
-# The turner lifts and carries its blade tipped up toward the handle, so a block that rolls (corn)
-# or slides rolls back against the blade's neck instead of off its tip.
-TURNER_CARRY_DEG = 0.0
 WRONG_TURNER_CARRY_DEG = -40.0  # wrong_tilt: tan(40 deg) = 0.84, beyond every block's friction
 
 
@@ -203,7 +200,7 @@ class Demonstrator:
             dig = TURNER_DIG_DEG + rng.uniform(-1.0, 1.0)
             pour = math.degrees(LEVEL_TILT["turner"]) - 52.0 + rng.uniform(-3.0, 3.0)  # blade 52 deg tip down
         pour_yaw = 30.0 + rng.uniform(-3.0, 3.0)
-        carry = rng.uniform(-2.0, 2.0) + (TURNER_CARRY_DEG if tool == "turner" else 0.0)
+        carry = rng.uniform(-2.0, 2.0)
         if wrong and tool == "turner":
             carry += WRONG_TURNER_CARRY_DEG
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
@@ -250,7 +247,7 @@ class Demonstrator:
                 low(2.5, c.approach_x, c.approach_y, rim + 0.03, dig, yaw),  # over the pot, lined up
                 low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
                 low(3.0, c.end_x, c.end_y, press, dig, yaw),  # slide under the block, against the wall
-                low(1.2, c.end_x, c.end_y, bottom + 0.01, level + math.radians(max(6.0, c.carry_tilt_deg)), yaw),  # tip up
+                low(1.2, c.end_x, c.end_y, bottom + 0.01, level + math.radians(6.0), yaw),  # tip up
             ]
             end_x, end_y = c.end_x, c.end_y
         lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])
