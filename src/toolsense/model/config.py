@@ -360,7 +360,7 @@ def _convert(hint: Any, value: Any, path: str) -> Any:
 
 
 def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
-    """The named preset: ``tiny`` (tests, seconds), ``quick`` (2-core CPU, <= 15 min), ``paper``.
+    """The named preset: ``tiny`` (tests, seconds), ``quick`` (2-core CPU, about 15 min), ``paper``.
 
     - ``paper``: Table I and II sizes; plain gradient descent, lr 1e-4, on the MTRNN (Eqs. 6-7);
       SGD on the CAE for 1000 epochs (Sec. IV-A; the CAE's learning rate and batch size and the
@@ -368,6 +368,9 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
     - ``quick``: same MTRNN, a CAE with a quarter of the channels trained on every 10th frame;
       Adam for both, which converges far faster than plain gradient descent on this loss, with
       the MTRNN's gradient norm clipped (measured: without it Adam's loss spikes by 10-100x).
+      20,000 MTRNN epochs: on the 48 demonstrations, 5,000 left the generated grip point 17 mm
+      (median) from the demonstrations' and no closed-loop trial succeeded; 20,000 bring it to
+      10 mm and the first successes (``benchmarks/rollout_precision.py``, ``toolsense evaluate``).
     - ``tiny``: tiny images and networks so that the tests train a model in seconds.
     """
     chosen = modalities or Modalities()
@@ -385,7 +388,7 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
             train=TrainConfig(cae_optimizer="adam", cae_learning_rate=1e-3, cae_epochs=40,
                               cae_batch_size=32, cae_frame_stride=10, mtrnn_optimizer="adam",
                               mtrnn_learning_rate=1e-3, mtrnn_gradient_clip=0.01,
-                              mtrnn_epochs=5000,
+                              mtrnn_epochs=20_000,
                               checkpoint_every_s=30.0))
     elif name == "tiny":
         run = RunConfig(
