@@ -246,6 +246,26 @@ def evaluate(
     typer.echo(f"records and summary in {out}")
 
 
+@app.command()
+def reproduce(
+    out: Path = typer.Option(..., help="run folder (created; a rerun finishes what is missing)"),
+    preset: str = typer.Option("quick", help="smoke | quick | paper"),
+    workers: int = typer.Option(2, min=1, help="worker processes"),
+) -> None:
+    """The whole study: collect, train, the closed-loop studies, the latent PCA and the report."""
+    from .data.episodes import DatasetError
+    from .experiments.reproduce import REPRODUCE_PRESETS, reproduce as run_reproduce
+    from .model import ModelFormatError, SequenceFormatError, TrainingStateError
+
+    if preset not in REPRODUCE_PRESETS:
+        _fail(f"unknown preset {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
+    try:
+        report = run_reproduce(out, preset, workers=workers, progress=typer.echo)
+    except (DatasetError, ModelFormatError, SequenceFormatError, TrainingStateError) as error:
+        _fail(str(error))
+    typer.echo(f"report: {report}")
+
+
 experiment_app = typer.Typer(no_args_is_help=True, help="The paper's experiments.")
 app.add_typer(experiment_app, name="experiment")
 

@@ -1,0 +1,134 @@
+"""The report of a study: success per stage with Wilson intervals, the latent PCA, the paper beside us.
+
+Reads what the steps wrote (``summary.json`` of each ``toolsense evaluate`` folder, ``latent.json``)
+and writes ``report.md`` and a stage-success figure (like the paper's Figs. 9-10) next to them.
+Every number in the report comes from those files, so the report can be rebuilt at any time.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from ..atomic import atomic_path
+from ..world.judge import STAGES
+
+CONDITION_NAMES = {
+    "fast": "active perception (fast search)",
+    "paper": "active perception (paper search)",
+    "mean": "no active perception (Cs(0) = mean training latent)",
+}
+# The paper's figures (Saito et al., RA-L 2021, Sec. VI), quoted for comparison.
+PAPER = {
+    "untrained tool selection": "every trial (45 of 45)",
+    "trained full success (image+force+tactile)": "71.7 % (43 of 60)",
+    "PCA": "PC2 (32.07 %) separates the tool; PC3 (8.57 %) orders grip strength and tilt",
+}
+
+
+def _read(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _stage_table(summary: dict[str, Any]) -> list[str]:
+    lines = ["| condition | valid (invalid) | " + " | ".join(s.replace("_", " ") for s in (*STAGES, "success")) + " |",
+             "|---|---|" + "---|" * (len(STAGES) + 1)]
+    for condition, result in summary["conditions"].items():
+        cells = []
+        for stage in (*STAGES, "success"):
+            entry = result["stages"][stage]
+            low, high = entry["wilson95"]
+            cells.append(f"{entry['successes']}/{result['valid']} ({100 * entry['rate']:.0f} %, {100 * low:.0f}-{100 * high:.0f})")
+        lines.append(f"| {CONDITION_NAMES.get(condition, condition)} | {result['valid']} ({result['invalid']}) | "
+                     + " | ".join(cells) + " |")
+    return lines
+
+
+def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
+    result = summary["conditions"].get(condition)
+    if not result:
+        return []
+    lines = ["| ingredient | trials | right tool first | served |", "|---|---|---|---|"]
+    for key, entry in result["per_ingredient"].items():
+        lines.append(f"| {key} | {entry['trials']} | {entry['tool_selection']} | {entry['success']} |")
+    return lines
+
+
+def stage_figure(studies: dict[str, dict[str, Any]], path: Path) -> Path:
+    """Success at each cumulative stage per study and condition (the paper's Figs. 9-10)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, ax = plt.subplots(figsize=(7.5, 4.2))
+    labels = [*STAGES]
+    for study, summary in studies.items():
+        for condition, result in summary["conditions"].items():
+            rates = [100 * result["stages"][stage]["rate"] for stage in labels]
+            lows = [100 * result["stages"][stage]["wilson95"][0] for stage in labels]
+            highs = [100 * result["stages"][stage]["wilson95"][1] for stage in labels]
+            line = ax.plot(range(len(labels)), rates, marker="o", label=f"{study}: {condition} (n={result['valid']})")
+            ax.fill_between(range(len(labels)), lows, highs, alpha=0.12, color=line[0].get_color())
+    ax.set_xticks(range(len(labels)), [label.replace("_", " ") for label in labels])
+    ax.set_ylabel("success rate (%) with Wilson 95 % band")
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    with atomic_path(path) as tmp:
+        figure.savefig(tmp, dpi=120)
+    plt.close(figure)
+    return path
+
+
+def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | None = None,
+                 header: list[str] | None = None) -> Path:
+    """``report.md`` in ``run_dir`` from the studies' summaries (name -> folder) and the latent analysis."""
+    summaries = {name: s for name, folder in studies.items() if (s := _read(folder / "summary.json")) is not None}
+    lines = ["# toolsense report", ""] + (header or [])
+    if summaries:
+        stage_figure(summaries, run_dir / "stages.png")
+    for name, summary in summaries.items():
+        folder = studies[name]
+        lines += ["", f"## {name}", "",
+                  f"Per-trial records: `{folder.relative_to(run_dir) if folder.is_relative_to(run_dir) else folder}/<condition>/*.json`; "
+                  "stages are cumulative; cells: successes/valid trials (rate, Wilson 95 % interval).", ""]
+        lines += _stage_table(summary)
+        seeds = sorted({seed for result in summary["conditions"].values() for seed in result["seeds"]})
+        lines += ["", f"Seeds: {', '.join(str(s) for s in seeds)}.", ""]
+        lines += _per_ingredient(summary, next(iter(summary["conditions"])))
+    if summaries:
+        lines += ["", "![stage success](stages.png)"]
+    latent = _read(latent_dir / "latent.json") if latent_dir is not None else None
+    if latent is not None:
+        rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(latent["contribution"]))
+        seps = ", ".join(f"PC{i + 1} {v:.2f}" for i, v in enumerate(latent["tool_separability"]))
+        lines += ["", "## Latent space (Cs(0) PCA)", "", f"Contribution: {rates}.",
+                  f"Tool separability (best single threshold on one component): {seps}; the tool lies on "
+                  f"PC{latent['tool_component']}.", "",
+                  f"![Cs(0) PCA]({(latent_dir / 'latent_pca.png').relative_to(run_dir) if latent_dir.is_relative_to(run_dir) else latent_dir / 'latent_pca.png'})"]
+    lines += ["", "## Beside the paper", "", "| measure | paper | here |", "|---|---|---|"]
+    untrained = summaries.get("untrained ingredients", {}).get("conditions", {}).get("fast")
+    if untrained:
+        entry = untrained["stages"]["tool_selection"]
+        lines.append(f"| tool selection, untrained ingredients | {PAPER['untrained tool selection']} | "
+                     f"{entry['successes']} of {untrained['valid']} |")
+    trained = summaries.get("trained ingredients", {}).get("conditions", {}).get("fast")
+    if trained:
+        entry = trained["stages"]["success"]
+        lines.append(f"| full success, trained ingredients, image+force+tactile | "
+                     f"{PAPER['trained full success (image+force+tactile)']} | "
+                     f"{100 * entry['rate']:.1f} % ({entry['successes']} of {trained['valid']}) |")
+    if latent is not None:
+        lines.append(f"| Cs(0) PCA | {PAPER['PCA']} | PC{latent['tool_component']} "
+                     f"({100 * latent['contribution'][latent['tool_component'] - 1]:.1f} %) separates the tool, "
+                     f"accuracy {latent['tool_separability'][latent['tool_component'] - 1]:.2f} |")
+    report = run_dir / "report.md"
+    with atomic_path(report) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return report

@@ -1,0 +1,84 @@
+"""The whole study in one call: collect -> train -> closed-loop studies -> latent PCA -> report.
+
+Each step writes into its own folder of the run and is skipped (or resumed) when its output is
+already complete, so an interrupted ``reproduce`` picks up where it stopped: collection skips
+recorded episodes, training resumes from its checkpoint or returns the finished model, studies skip
+recorded trials, and the latent analysis and the report are rebuilt from what is on disk.
+
+Not yet part of it: the modality ablation (one model per input set).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from ..model import load_model
+from ..model.config import preset as model_preset
+from ..model.training import train_model
+from .collect import COLLECT_PRESETS, collect
+from .datasets import load_sequences
+from .evaluate import EvaluateSettings, default_trials, evaluate
+from .latent import write_latent_experiment
+from .report import write_report
+
+
+@dataclass(frozen=True)
+class ReproducePreset:
+    collect: str  # collect preset
+    model: str  # model preset
+    world: str  # world preset of the closed-loop trials (the one the data was recorded in)
+    seeds: int  # per ingredient and amount, in each study
+    trained: str  # trial set of the trained-ingredient study (see ``evaluate.default_trials``)
+    untrained: str  # ... and of the generalisation study
+
+
+REPRODUCE_PRESETS = {
+    # seconds: four demonstrations, a tiny model, a handful of trials (tests)
+    "smoke": ReproducePreset("smoke", "tiny", "smoke", 1, "bread,tofu", "milk"),
+    # a 2-core laptop: the paper's 48 demonstrations, 2 seeds per pair
+    "quick": ReproducePreset("quick", "quick", "quick", 2, "trained", "untrained"),
+    # the paper's sizes: 5 trials per ingredient (Sec. VI)
+    "paper": ReproducePreset("paper", "paper", "paper", 5, "trained", "untrained"),
+}
+
+
+def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2,
+              progress: Callable[[str], None] = lambda line: None) -> Path:
+    """Run (or finish) the study of ``preset_name`` in ``run_dir``; returns the report's path."""
+    if preset_name not in REPRODUCE_PRESETS:
+        raise ValueError(f"unknown reproduce preset {preset_name!r}; known: {', '.join(REPRODUCE_PRESETS)}")
+    chosen = REPRODUCE_PRESETS[preset_name]
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    data, model_dir = run_dir / "data", run_dir / "model"
+    trained_study, untrained_study = run_dir / "eval_trained", run_dir / "eval_untrained"
+
+    tick = time.perf_counter()
+    report = collect(data, COLLECT_PRESETS[chosen.collect], workers=workers)
+    progress(f"collect: {report.kept} recorded, {report.skipped} already there, {len(report.failed)} given up "
+             f"({time.perf_counter() - tick:.0f} s)")
+
+    tick = time.perf_counter()
+    config = model_preset(chosen.model)
+    cae = config.model.cae
+    sequences = load_sequences(data, cae.image_height, cae.image_width)
+    train_model(sequences, config, model_dir)
+    progress(f"train: {len(sequences)} sequences ({time.perf_counter() - tick:.0f} s)")
+
+    settings = EvaluateSettings(world_preset=chosen.world)
+    for name, study, trials, conditions in (("trained", trained_study, chosen.trained, ("fast", "mean")),
+                                            ("untrained", untrained_study, chosen.untrained, ("fast",))):
+        tick = time.perf_counter()
+        evaluate(model_dir, study, default_trials(trials, chosen.seeds), conditions, workers=workers, settings=settings)
+        progress(f"study of {name} ingredients ({time.perf_counter() - tick:.0f} s)")
+
+    write_latent_experiment(load_model(model_dir), run_dir / "latent", untrained_study)
+    header = [f"Preset `{preset_name}`: collect `{chosen.collect}`, model `{chosen.model}`, world `{chosen.world}`, "
+              f"{chosen.seeds} seed(s) per ingredient and amount. Training set: {len(sequences)} demonstrations "
+              f"in `data/` (`collect.json` lists seeds and retries); model in `model/`.",
+              "Not part of this report yet: the modality ablation."]
+    return write_report(run_dir, {"trained ingredients": trained_study, "untrained ingredients": untrained_study},
+                        run_dir / "latent", header)

@@ -1,0 +1,34 @@
+"""The one-command study on the smoke preset: every step runs, the report holds the figures, and
+a rerun finds everything done and rebuilds the same report."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+import toolsense  # noqa: F401
+from toolsense.cli import app
+
+
+def test_reproduce_runs_every_step_and_a_rerun_changes_nothing(tmp_path):
+    runner = CliRunner()
+    first = runner.invoke(app, ["reproduce", "--preset", "smoke", "--out", str(tmp_path), "--workers", "2"])
+    assert first.exit_code == 0, first.output
+    assert len(list((tmp_path / "data").glob("*.h5"))) == 4
+    assert (tmp_path / "model" / "weights.safetensors").exists()
+    summary = json.loads((tmp_path / "eval_trained" / "summary.json").read_text())
+    assert set(summary["conditions"]) == {"fast", "mean"}
+    assert summary["conditions"]["fast"]["planned"] == 3  # bread 1 and 2 blocks, tofu 1 block
+    report = (tmp_path / "report.md").read_text()
+    for needle in ("## trained ingredients", "## untrained ingredients", "## Latent space", "## Beside the paper",
+                   "71.7 %", "no active perception", "Wilson"):
+        assert needle in report, needle
+    assert (tmp_path / "stages.png").stat().st_size > 10_000 and (tmp_path / "latent" / "latent_pca.png").exists()
+
+    records = {p: p.read_bytes() for p in tmp_path.rglob("*.json") if "eval_" in str(p) and p.name != "summary.json"}
+    again = runner.invoke(app, ["reproduce", "--preset", "smoke", "--out", str(tmp_path), "--workers", "2"])
+    assert again.exit_code == 0, again.output
+    assert "0 recorded, 4 already there" in again.output
+    assert {p: p.read_bytes() for p in records} == records
+    assert (tmp_path / "report.md").read_text() == report
