@@ -38,11 +38,12 @@ class CollectSettings:
 
 COLLECT_PRESETS = {
     "tiny": CollectSettings(world_preset="tiny", repetitions=1, ingredients=("rice", "bread"), amounts=()),
-    # two real demonstrations in the smallest world where they can succeed (interruption tests)
+    # four real demonstrations in the smallest world where they can succeed (interruption tests)
     "smoke": CollectSettings(world_preset="smoke", repetitions=2, max_attempts=6, ingredients=("bread", "tofu"), amounts=(1.0,)),
-    # the demonstrator fails some trials, so full-size collections retry longer
-    "quick": CollectSettings(world_preset="quick", max_attempts=12),
-    "paper": CollectSettings(world_preset="paper", max_attempts=12),
+    # the demonstrator fails some trials, so full-size collections retry longer (measured: one
+    # 600 ml dog-food episode needed 16 trials)
+    "quick": CollectSettings(world_preset="quick", max_attempts=30),
+    "paper": CollectSettings(world_preset="paper", max_attempts=30),
 }
 
 
