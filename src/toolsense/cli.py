@@ -120,8 +120,9 @@ def collect(
         report = run_collect(out, settings, workers=workers, ingredients_file=file,
                              progress=lambda name: progress.advance(task))
         progress.update(task, completed=total)
-    typer.echo(f"{report.kept} recorded, {report.skipped} already complete, {report.retries} retried trials, "
-               f"{len(report.failed)} given up, in {time.perf_counter() - start:.0f} s")
+    typer.echo(f"{report.kept} recorded, {report.skipped} already complete, {report.retries} retried trials "
+               f"({report.invalid} of them with unstable physics), {len(report.failed)} given up, "
+               f"in {time.perf_counter() - start:.0f} s")
     if report.failed:
         typer.echo("given up: " + ", ".join(report.failed))
         raise typer.Exit(code=1)

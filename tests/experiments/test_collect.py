@@ -71,3 +71,21 @@ def test_a_trial_without_a_reachable_plan_is_a_failed_attempt_not_a_crash(tmp_pa
     assert report.kept == 0 and sorted(report.failed) == ["bread_1_rep0", "bread_1_rep1"]
     manifest = json.loads((tmp_path / "collect.json").read_text())
     assert all("no plan" in failure for e in manifest["episodes"] for failure in e["failures"])
+
+
+def _exploding(k: Kitchen):
+    from toolsense.world.kitchen import WorldUnstableError
+
+    raise WorldUnstableError("a body moves at 99.0 m/s at t=1.000 s (limit 8.0)")
+
+
+def exploding_factory(kitchen: Kitchen, rng: np.random.Generator):
+    return _exploding
+
+
+def test_unstable_trials_are_retried_and_counted_apart(tmp_path):
+    report = collect(tmp_path, SETTINGS, workers=1, planner_factory=exploding_factory)
+    assert report.kept == 0 and report.invalid == 4 and report.retries == 4
+    manifest = json.loads((tmp_path / "collect.json").read_text())
+    assert all(e["invalid"] == 2 for e in manifest["episodes"])
+    assert all("unstable" in failure for e in manifest["episodes"] for failure in e["failures"])

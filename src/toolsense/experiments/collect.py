@@ -97,14 +97,16 @@ def _collect_group(specs: list[EpisodeSpec], settings: CollectSettings, out: str
     results = []
     for spec in specs:
         failures: list[str] = []
+        invalid = 0
         for attempt in range(settings.max_attempts):
             seed = trial_seed(settings.base_seed, spec, attempt)
             rng = np.random.default_rng(seed)
             try:
                 episode, record = record_episode(kitchen, seed, planner_factory(kitchen, rng),
                                                  repetition=spec.repetition, preset=settings.world_preset)
-            except WorldUnstableError as error:
+            except WorldUnstableError as error:  # invalid, not a demonstration that failed: counted apart
                 failures.append(f"seed {seed}: unstable: {error}")
+                invalid += 1
                 continue
             except IKError as error:  # the planner found no reachable motion for this trial's state
                 failures.append(f"seed {seed}: no plan: {error}")
@@ -114,12 +116,12 @@ def _collect_group(specs: list[EpisodeSpec], settings: CollectSettings, out: str
                 episode.meta.demonstrator["failed_attempts"] = failures
                 write_episode(Path(out) / f"{spec.name}.h5", episode)
                 results.append({"name": spec.name, "seed": seed, "attempts": attempt + 1, "kept": True,
-                                "failures": failures, "stages": record.to_dict()})
+                                "invalid": invalid, "failures": failures, "stages": record.to_dict()})
                 break
             failures.append(f"seed {seed}: {record.failure}")
         else:
             results.append({"name": spec.name, "seed": None, "attempts": settings.max_attempts, "kept": False,
-                            "failures": failures})
+                            "invalid": invalid, "failures": failures})
     kitchen.close()
     return results
 
@@ -140,6 +142,7 @@ class CollectReport:
     skipped: int = 0
     failed: list[str] = field(default_factory=list)
     retries: int = 0
+    invalid: int = 0  # trials whose physics went unstable (retried like failures, counted apart)
     episodes: list[dict[str, Any]] = field(default_factory=list)
 
 
@@ -168,6 +171,7 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
                 for result in future.result():
                     report.episodes.append(result)
                     report.retries += result["attempts"] - 1 if result["kept"] else result["attempts"]
+                    report.invalid += result["invalid"]
                     if result["kept"]:
                         report.kept += 1
                     else:
