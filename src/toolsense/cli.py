@@ -296,6 +296,43 @@ def experiment_latent(
     typer.echo(f"{len(analysis.found)} found Cs(0) plotted; figure and numbers in {out}")
 
 
+@experiment_app.command("ablation")
+def experiment_ablation(
+    data: Path = typer.Option(..., help="dataset folder (from `toolsense collect`)"),
+    out: Path = typer.Option(..., help="folder for one model and one study per input set (a rerun resumes)"),
+    preset: str = typer.Option("quick", help="model preset"),
+    world: str = typer.Option("quick", help="world preset of the trials (the one the data was recorded in)"),
+    trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
+    seeds: int = typer.Option(2, min=1, help="seeds per ingredient and amount"),
+    sets: str = typer.Option(";".join(("image,force,tactile", "image,force", "image,tactile", "image", "force,tactile")),
+                             help="input sets, separated by ';'"),
+    workers: int = typer.Option(2, min=1, help="worker processes"),
+) -> None:
+    """Experiment 2: one model per input set, each run on the trained ingredients; writes OUT/report.md."""
+    from .data.episodes import DatasetError
+    from .experiments.ablation import ablation as run_ablation
+    from .experiments.evaluate import EvaluateSettings, default_trials
+    from .experiments.report import write_report
+    from .model import ModelFormatError, SequenceFormatError, TrainingStateError
+    from .model.config import ConfigError, Modalities
+    from .world import IngredientError, WorldConfigError, world_preset
+
+    chosen = tuple(item.strip() for item in sets.split(";") if item.strip())
+    try:
+        for item in chosen:
+            Modalities.parse(item)
+        world_preset(world)
+        specs = default_trials(trials, seeds)
+        studies = run_ablation(data, out, specs, model_preset_name=preset, input_sets=chosen, workers=workers,
+                               settings=EvaluateSettings(world_preset=world), progress=typer.echo)
+    except (ConfigError, DatasetError, IngredientError, WorldConfigError, ModelFormatError, SequenceFormatError,
+            TrainingStateError) as error:
+        _fail(str(error))
+    report = write_report(out, {}, None, [f"Modality ablation: model preset `{preset}`, world `{world}`, "
+                                          f"trials `{trials}`, {seeds} seed(s)."], ablation=studies)
+    typer.echo(f"report: {report}")
+
+
 @dataset_app.command("info")
 def dataset_info(folder: Path) -> None:
     """Summarise a dataset: episodes per ingredient and amount, steps, image size, attempts."""

@@ -58,6 +58,20 @@ def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
     return lines
 
 
+def _ablation_table(summaries: dict[str, dict[str, Any]]) -> list[str]:
+    lines = ["| inputs (+ motor, grip) | valid (invalid) | " + " | ".join(s.replace("_", " ") for s in (*STAGES, "success"))
+             + " |", "|---|---|" + "---|" * (len(STAGES) + 1)]
+    for name, summary in summaries.items():
+        result = summary["conditions"]["fast"]
+        cells = []
+        for stage in (*STAGES, "success"):
+            entry = result["stages"][stage]
+            low, high = entry["wilson95"]
+            cells.append(f"{entry['successes']}/{result['valid']} ({100 * entry['rate']:.0f} %, {100 * low:.0f}-{100 * high:.0f})")
+        lines.append(f"| {name.replace(',', '+')} | {result['valid']} ({result['invalid']}) | " + " | ".join(cells) + " |")
+    return lines
+
+
 def stage_figure(studies: dict[str, dict[str, Any]], path: Path) -> Path:
     """Success at each cumulative stage per study and condition (the paper's Figs. 9-10)."""
     import matplotlib
@@ -87,9 +101,11 @@ def stage_figure(studies: dict[str, dict[str, Any]], path: Path) -> Path:
 
 
 def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | None = None,
-                 header: list[str] | None = None) -> Path:
-    """``report.md`` in ``run_dir`` from the studies' summaries (name -> folder) and the latent analysis."""
+                 header: list[str] | None = None, ablation: dict[str, Path] | None = None) -> Path:
+    """``report.md`` in ``run_dir`` from the studies' summaries (name -> folder), the latent analysis
+    and the modality ablation's studies (input set -> folder)."""
     summaries = {name: s for name, folder in studies.items() if (s := _read(folder / "summary.json")) is not None}
+    ablated = {name: s for name, folder in (ablation or {}).items() if (s := _read(folder / "summary.json")) is not None}
     lines = ["# toolsense report", ""] + (header or [])
     if summaries:
         stage_figure(summaries, run_dir / "stages.png")
@@ -104,6 +120,8 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines += _per_ingredient(summary, next(iter(summary["conditions"])))
     if summaries:
         lines += ["", "![stage success](stages.png)"]
+    if ablated:
+        lines += ["", "## Modality ablation (trained ingredients, active perception)", ""] + _ablation_table(ablated)
     latent = _read(latent_dir / "latent.json") if latent_dir is not None else None
     if latent is not None:
         rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(latent["contribution"]))
@@ -124,6 +142,15 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines.append(f"| full success, trained ingredients, image+force+tactile | "
                      f"{PAPER['trained full success (image+force+tactile)']} | "
                      f"{100 * entry['rate']:.1f} % ({entry['successes']} of {trained['valid']}) |")
+    full = ablated.get("image,force,tactile")
+    if full is not None:
+        best = full["conditions"]["fast"]["stages"]["success"]["rate"]
+        others = {name: s["conditions"]["fast"]["stages"]["success"]["rate"] for name, s in ablated.items()
+                  if name != "image,force,tactile"}
+        doubled = all(best > 2 * rate for rate in others.values()) if others else False
+        lines.append("| image+force+tactile against the other input sets | more than double every other | "
+                     f"{100 * best:.1f} % against " + ", ".join(f"{n.replace(',', '+')} {100 * r:.1f} %" for n, r in others.items())
+                     + f" ({'more' if doubled else 'not more'} than double each) |")
     if latent is not None:
         lines.append(f"| Cs(0) PCA | {PAPER['PCA']} | PC{latent['tool_component']} "
                      f"({100 * latent['contribution'][latent['tool_component'] - 1]:.1f} %) separates the tool, "

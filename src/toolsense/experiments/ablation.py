@@ -1,0 +1,46 @@
+"""Experiment 2, the contribution of each modality: one model per input set, each run on the
+trained ingredients (paper, Sec. VI-B: image+force+tactile reached 71.7 % full success, more than
+double every other set; force+tactile never picked up or poured).
+
+For each input set, a model is trained on the same demonstrations (``ablation/<set>/model``) and
+studied with ``toolsense evaluate``'s machinery (``ablation/<set>/eval``), both resumable. Each set
+trains its own CAE: sharing the image set's would save one CAE training per set with images, but
+the training state is tied to the whole configuration, modalities included.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from ..model.config import Modalities, preset as model_preset
+from ..model.training import train_model
+from .datasets import load_sequences
+from .evaluate import EvaluateSettings, TrialSpec, evaluate
+
+# The paper's input sets (motor and grip always enter).
+INPUT_SETS = ("image,force,tactile", "image,force", "image,tactile", "image", "force,tactile")
+
+
+def set_folder(name: str) -> str:
+    return name.replace(",", "+")
+
+
+def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name: str = "quick",
+             input_sets: tuple[str, ...] = INPUT_SETS, workers: int = 2,
+             settings: EvaluateSettings = EvaluateSettings(),
+             progress: Callable[[str], None] = lambda line: None) -> dict[str, Path]:
+    """Train and study every input set; returns input set -> its study folder."""
+    studies: dict[str, Path] = {}
+    sequences = None
+    for name in input_sets:
+        folder = out / set_folder(name)
+        config = model_preset(model_preset_name, Modalities.parse(name))
+        if sequences is None:
+            cae = config.model.cae
+            sequences = load_sequences(data, cae.image_height, cae.image_width)
+        train_model(sequences, config, folder / "model")
+        evaluate(folder / "model", folder / "eval", specs, ("fast",), workers=workers, settings=settings)
+        progress(f"{name}: trained and studied")
+        studies[name] = folder / "eval"
+    return studies
