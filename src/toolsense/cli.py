@@ -252,6 +252,7 @@ def reproduce(
     out: Path = typer.Option(..., help="run folder (created; a rerun finishes what is missing)"),
     preset: str = typer.Option("quick", help="smoke | quick | paper"),
     workers: int = typer.Option(2, min=1, help="worker processes"),
+    with_ablation: bool = typer.Option(False, "--with-ablation", help="also the modality ablation (four more models)"),
 ) -> None:
     """The whole study: collect, train, the closed-loop studies, the latent PCA and the report."""
     from .data.episodes import DatasetError
@@ -261,7 +262,7 @@ def reproduce(
     if preset not in REPRODUCE_PRESETS:
         _fail(f"unknown preset {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
     try:
-        report = run_reproduce(out, preset, workers=workers, progress=typer.echo)
+        report = run_reproduce(out, preset, workers=workers, with_ablation=with_ablation, progress=typer.echo)
     except (DatasetError, ModelFormatError, SequenceFormatError, TrainingStateError) as error:
         _fail(str(error))
     typer.echo(f"report: {report}")

@@ -28,19 +28,26 @@ def set_folder(name: str) -> str:
 
 def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name: str = "quick",
              input_sets: tuple[str, ...] = INPUT_SETS, workers: int = 2,
-             settings: EvaluateSettings = EvaluateSettings(),
+             settings: EvaluateSettings = EvaluateSettings(), trained: dict[str, Path] | None = None,
              progress: Callable[[str], None] = lambda line: None) -> dict[str, Path]:
-    """Train and study every input set; returns input set -> its study folder."""
+    """Train and study every input set; returns input set -> its study folder.
+
+    ``trained`` maps input sets to models already trained on ``data`` with ``model_preset_name``
+    (the main model of a study: image+force+tactile), which are studied instead of retrained.
+    """
     studies: dict[str, Path] = {}
     sequences = None
     for name in input_sets:
         folder = out / set_folder(name)
-        config = model_preset(model_preset_name, Modalities.parse(name))
-        if sequences is None:
-            cae = config.model.cae
-            sequences = load_sequences(data, cae.image_height, cae.image_width)
-        train_model(sequences, config, folder / "model")
-        evaluate(folder / "model", folder / "eval", specs, ("fast",), workers=workers, settings=settings)
+        model_dir = (trained or {}).get(name)
+        if model_dir is None:
+            model_dir = folder / "model"
+            config = model_preset(model_preset_name, Modalities.parse(name))
+            if sequences is None:
+                cae = config.model.cae
+                sequences = load_sequences(data, cae.image_height, cae.image_width)
+            train_model(sequences, config, model_dir)
+        evaluate(model_dir, folder / "eval", specs, ("fast",), workers=workers, settings=settings)
         progress(f"{name}: trained and studied")
         studies[name] = folder / "eval"
     return studies

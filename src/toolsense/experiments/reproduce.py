@@ -5,7 +5,8 @@ already complete, so an interrupted ``reproduce`` picks up where it stopped: col
 recorded episodes, training resumes from its checkpoint or returns the finished model, studies skip
 recorded trials, and the latent analysis and the report are rebuilt from what is on disk.
 
-Not yet part of it: the modality ablation (one model per input set).
+The modality ablation (one more model per input set, four more trainings) is opt-in
+(``with_ablation``): on a 2-core CPU it alone takes longer than the rest of the study.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Callable
 from ..model import load_model
 from ..model.config import preset as model_preset
 from ..model.training import train_model
+from .ablation import ablation
 from .collect import COLLECT_PRESETS, collect
 from .datasets import load_sequences
 from .evaluate import EvaluateSettings, default_trials, evaluate
@@ -45,7 +47,7 @@ REPRODUCE_PRESETS = {
 }
 
 
-def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2,
+def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_ablation: bool = False,
               progress: Callable[[str], None] = lambda line: None) -> Path:
     """Run (or finish) the study of ``preset_name`` in ``run_dir``; returns the report's path."""
     if preset_name not in REPRODUCE_PRESETS:
@@ -75,10 +77,19 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2,
         evaluate(model_dir, study, default_trials(trials, chosen.seeds), conditions, workers=workers, settings=settings)
         progress(f"study of {name} ingredients ({time.perf_counter() - tick:.0f} s)")
 
+    studies = None
+    if with_ablation:
+        tick = time.perf_counter()
+        studies = ablation(data, run_dir / "ablation", default_trials(chosen.trained, chosen.seeds),
+                           model_preset_name=chosen.model, workers=workers, settings=settings,
+                           trained={"image,force,tactile": model_dir}, progress=progress)
+        progress(f"modality ablation ({time.perf_counter() - tick:.0f} s)")
+
     write_latent_experiment(load_model(model_dir), run_dir / "latent", untrained_study)
     header = [f"Preset `{preset_name}`: collect `{chosen.collect}`, model `{chosen.model}`, world `{chosen.world}`, "
               f"{chosen.seeds} seed(s) per ingredient and amount. Training set: {len(sequences)} demonstrations "
-              f"in `data/` (`collect.json` lists seeds and retries); model in `model/`.",
-              "Not part of this report yet: the modality ablation."]
+              f"in `data/` (`collect.json` lists seeds and retries); model in `model/`."]
+    if not with_ablation:
+        header.append("The modality ablation was not run (`--with-ablation`).")
     return write_report(run_dir, {"trained ingredients": trained_study, "untrained ingredients": untrained_study},
-                        run_dir / "latent", header)
+                        run_dir / "latent", header, ablation=studies)
