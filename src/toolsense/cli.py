@@ -151,8 +151,11 @@ def train(
             model = train_model(sequences, config, out, progress=progress)
     except (ConfigError, DatasetError, ModelFormatError, SequenceFormatError, TrainingStateError) as error:
         _fail(str(error))
-    final = model.curves.mtrnn_loss[-1] if model.curves.mtrnn_loss else float("nan")
-    typer.echo(f"trained on {len(sequences)} sequences ({modalities}); final MTRNN loss {final:.4g}; model in {out}")
+    curves = model.curves
+    final = curves.mtrnn_loss[-1] if curves.mtrnn_loss else float("nan")
+    per_value = curves.mtrnn_loss_per_value[-1] if curves.mtrnn_loss_per_value else float("nan")
+    typer.echo(f"trained on {len(sequences)} sequences ({modalities}); final MTRNN loss {per_value:.4g} per value "
+               f"({final:.4g} summed, Eq. 5); model in {out}")
 
 
 @app.command()
