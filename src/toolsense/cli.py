@@ -134,6 +134,7 @@ def train(
     out: Path = typer.Option(..., help="model folder (created; a rerun resumes training)"),
     preset: str = typer.Option("quick", help="model preset: tiny | quick | paper"),
     modalities: str = typer.Option("image,force,tactile", help="inputs besides motor and grip"),
+    mtrnn_epochs: Optional[int] = typer.Option(None, min=1, help="MTRNN epochs (default: the preset's)"),
 ) -> None:
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
     from .data.episodes import DatasetError
@@ -143,6 +144,10 @@ def train(
 
     try:
         config = model_preset(preset, Modalities.parse(modalities))
+        if mtrnn_epochs is not None:
+            import dataclasses
+
+            config = dataclasses.replace(config, train=dataclasses.replace(config.train, mtrnn_epochs=mtrnn_epochs))
         cae = config.model.cae
         sequences = load_sequences(data, cae.image_height, cae.image_width)
         with rich_progress() as progress:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 
 import numpy as np
 from typer.testing import CliRunner
@@ -38,3 +39,10 @@ def test_train_on_recorded_episodes_then_resume(tmp_path):
     assert bad.exit_code == 2 and "nowhere" in bad.output and "Traceback" not in bad.output
     wrong = runner.invoke(app, args[:-2] + ["--preset", "tiny", "--modalities", "smell"])
     assert wrong.exit_code == 2 and "smell" in wrong.output
+    short = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "short"), "--preset", "tiny",
+                                "--mtrnn-epochs", "7"])
+    assert short.exit_code == 0, short.output
+    document = json.loads((tmp_path / "short" / "model.json").read_text())
+    assert document["config"]["train"]["mtrnn_epochs"] == 7
+    assert len([line for line in (tmp_path / "short" / "training_curves.csv").read_text().splitlines()
+                if line.startswith("mtrnn,")]) == 7
