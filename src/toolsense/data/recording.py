@@ -12,7 +12,6 @@ import dataclasses
 import json
 from typing import Any, Callable
 
-import mujoco
 import numpy as np
 
 from ..world.judge import JudgeSettings, StageRecord, TrialMonitor
@@ -22,20 +21,12 @@ from .episodes import MODALITIES, Episode, EpisodeMeta
 MotionPlanner = Callable[[Kitchen], tuple[np.ndarray, dict[str, Any]]]
 
 
-def full_state(kitchen: Kitchen) -> np.ndarray:
-    """Everything MuJoCo needs to continue the simulation exactly from here."""
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    state = np.empty(mujoco.mj_stateSize(kitchen.model, spec))
-    mujoco.mj_getState(kitchen.model, kitchen.data, state, spec)
-    return state
-
-
 def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repetition: int = 0, preset: str = "",
                    judge: JudgeSettings = JudgeSettings()) -> tuple[Episode, StageRecord]:
     """Run one trial with ``seed`` and keep every step; the verdict goes into the metadata."""
     config = kitchen.config
     kitchen.reset(seed)
-    state_reset = full_state(kitchen)
+    state_reset = kitchen.full_state()
     rows: dict[str, list[np.ndarray]] = {key: [] for key in MODALITIES}
     commands: list[np.ndarray] = []
     qpos: list[np.ndarray] = []
@@ -49,7 +40,7 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
     for t in range(config.stir_steps):
         keep(kitchen.step(kitchen.stir_action(t)))
     kitchen.remove_spatula()
-    state_motion = full_state(kitchen)
+    state_motion = kitchen.full_state()
     command_motion = kitchen.command
     actions, choices = planner(kitchen)
     actions = np.asarray(actions, dtype=float)

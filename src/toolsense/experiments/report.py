@@ -34,17 +34,22 @@ def _read(path: Path) -> dict[str, Any] | None:
         return None
 
 
+def _stage_cells(result: dict[str, Any]) -> list[str]:
+    """One condition's cells: successes/valid (rate, Wilson 95 % interval) for each stage and success."""
+    cells = []
+    for stage in (*STAGES, "success"):
+        entry = result["stages"][stage]
+        low, high = entry["wilson95"]
+        cells.append(f"{entry['successes']}/{result['valid']} ({100 * entry['rate']:.0f} %, {100 * low:.0f}-{100 * high:.0f})")
+    return cells
+
+
 def _stage_table(summary: dict[str, Any]) -> list[str]:
     lines = ["| condition | valid (invalid) | " + " | ".join(s.replace("_", " ") for s in (*STAGES, "success")) + " |",
              "|---|---|" + "---|" * (len(STAGES) + 1)]
     for condition, result in summary["conditions"].items():
-        cells = []
-        for stage in (*STAGES, "success"):
-            entry = result["stages"][stage]
-            low, high = entry["wilson95"]
-            cells.append(f"{entry['successes']}/{result['valid']} ({100 * entry['rate']:.0f} %, {100 * low:.0f}-{100 * high:.0f})")
         lines.append(f"| {CONDITION_NAMES.get(condition, condition)} | {result['valid']} ({result['invalid']}) | "
-                     + " | ".join(cells) + " |")
+                     + " | ".join(_stage_cells(result)) + " |")
     return lines
 
 
@@ -63,12 +68,8 @@ def _ablation_table(summaries: dict[str, dict[str, Any]]) -> list[str]:
              + " |", "|---|---|" + "---|" * (len(STAGES) + 1)]
     for name, summary in summaries.items():
         result = summary["conditions"]["fast"]
-        cells = []
-        for stage in (*STAGES, "success"):
-            entry = result["stages"][stage]
-            low, high = entry["wilson95"]
-            cells.append(f"{entry['successes']}/{result['valid']} ({100 * entry['rate']:.0f} %, {100 * low:.0f}-{100 * high:.0f})")
-        lines.append(f"| {name.replace(',', '+')} | {result['valid']} ({result['invalid']}) | " + " | ".join(cells) + " |")
+        lines.append(f"| {name.replace(',', '+')} | {result['valid']} ({result['invalid']}) | "
+                     + " | ".join(_stage_cells(result)) + " |")
     return lines
 
 

@@ -182,6 +182,13 @@ class Kitchen:
         """The last action sent (what the actuators are tracking now)."""
         return self._command.copy()
 
+    def full_state(self) -> np.ndarray:
+        """Everything MuJoCo needs to continue the simulation exactly from here (see ``restore``)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return state
+
     def restore(self, state: np.ndarray, command: np.ndarray) -> None:
         """Continue from a recorded full MuJoCo state and the command then in force (replay)."""
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -201,16 +208,12 @@ class Kitchen:
         sensed; the simulation after the block is exactly the one without it (same state, same
         command, same counters).
         """
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        state = np.empty(mujoco.mj_stateSize(self.model, spec))
-        mujoco.mj_getState(self.model, self.data, state, spec)
+        state = self.full_state()
         command, steps, timings = self._command.copy(), self.steps, dataclasses.replace(self.timings)
         warnings = [(w.lastinfo, w.number) for w in self.data.warning]
         try:
             for action in np.asarray(actions, dtype=float):
-                target = self.clip_action(action)
-                self._advance_sampled(self._command, target)
-                self._command = target
+                self._move_to(action)
             yield self
         finally:
             self.restore(state, command)
@@ -251,11 +254,16 @@ class Kitchen:
         action = np.asarray(action, dtype=float)
         if action.shape != (ACTION_SIZE,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be {ACTION_SIZE} finite numbers, got shape {action.shape}")
+        samples = self._move_to(action)
+        self.steps += 1
+        return self.observe(samples, render=self.config.render)
+
+    def _move_to(self, action: np.ndarray) -> np.ndarray:
+        """Ramp from the last command to ``action`` (clipped) over one control step; the sensor samples."""
         target = self.clip_action(action)
         samples = self._advance_sampled(self._command, target)
         self._command = target
-        self.steps += 1
-        return self.observe(samples, render=self.config.render)
+        return samples
 
     def clip_action(self, action: np.ndarray) -> np.ndarray:
         low = np.concatenate([self.model.actuator_ctrlrange[self._arm_act, 0], [0.0, 0.0]])
