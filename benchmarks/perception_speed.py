@@ -35,7 +35,7 @@ def main() -> None:
     torch.set_num_threads(1)
     model = load_model(args.model)
     cae = model.config.model.cae
-    sequences = load_sequences(args.data, cae.image_height, cae.image_width)[: args.episodes]
+    sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source)[: args.episodes]
     stir_steps = read_episode(list_episodes(args.data)[0], images=False).meta.stir_steps
     print(f"{'episode':>24} {'paper s':>8} {'paper loss':>11} {'fast s':>7} {'fast loss':>10} {'speed-up':>8}  within 1 %")
     for sequence in sequences:
@@ -57,7 +57,8 @@ def main() -> None:
         observation = Observation(sequence.image[t], sequence.joints[t], sequence.grip[t], sequence.force[t], sequence.tactile[t])
         tick = time.perf_counter()
         with torch.no_grad():
-            live = torch.as_tensor(loop.io_rows([observation]), dtype=torch.float32)
+            command = np.concatenate([sequence.joints[t], sequence.grip[t]])  # the motor values, as the model reads them
+            live = torch.as_tensor(loop.io_rows([observation], [command]), dtype=torch.float32)
             internal = mtrnn.step(internal, mix_feedback(prediction, live, loop.generation_rate))
             prediction = mtrnn.prediction(internal)
             loop.action_from(prediction)

@@ -36,7 +36,7 @@ def main() -> None:
     model = load_model(args.model)
     rate = model.config.model.mtrnn.feedback_rate_generation if args.rate is None else args.rate
     cae = model.config.model.cae
-    sequences = load_sequences(args.data, cae.image_height, cae.image_width)
+    sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source)
     ik = ArmIK(KitchenLayout())
     table = model.initial_slow_states()
     medians, grips = [], []

@@ -31,5 +31,6 @@ def tiny_trained_model(folder: Path) -> tuple[TrainedModel, WorldConfig]:
         episode, _ = record_episode(Kitchen(catalogue[name], amount, world), seed=0, planner=still)
         write_episode(data / f"{name}_{amount}_rep0.h5", episode)
     config = preset("tiny")
-    sequences = load_sequences(data, config.model.cae.image_height, config.model.cae.image_width)
+    sequences = load_sequences(data, config.model.cae.image_height, config.model.cae.image_width,
+                               config.model.motor_source)
     return train_model(sequences, config, folder / "model"), world

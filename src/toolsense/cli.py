@@ -135,6 +135,8 @@ def train(
     preset: str = typer.Option("quick", help="model preset: tiny | quick | paper"),
     modalities: str = typer.Option("image,force,tactile", help="inputs besides motor and grip"),
     mtrnn_epochs: Optional[int] = typer.Option(None, min=1, help="MTRNN epochs (default: the preset's)"),
+    motor_source: Optional[str] = typer.Option(None, help="motor values: command (the joint targets sent) | observed "
+                                               "(the measured angles); default: the preset's (command)"),
 ) -> None:
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
     from .data.episodes import DatasetError
@@ -143,13 +145,15 @@ def train(
     from .model.config import ConfigError, Modalities, preset as model_preset
 
     try:
+        import dataclasses
+
         config = model_preset(preset, Modalities.parse(modalities))
         if mtrnn_epochs is not None:
-            import dataclasses
-
             config = dataclasses.replace(config, train=dataclasses.replace(config.train, mtrnn_epochs=mtrnn_epochs))
+        if motor_source is not None:
+            config = dataclasses.replace(config, model=dataclasses.replace(config.model, motor_source=motor_source))
         cae = config.model.cae
-        sequences = load_sequences(data, cae.image_height, cae.image_width)
+        sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
         with rich_progress() as progress:
             from .model import train_model
 
@@ -179,8 +183,7 @@ def run(
     import json
 
     from .atomic import atomic_path
-    from .control.closed_loop import ClosedLoop, LoopError, LoopSettings
-    from .data.media import write_episode_video
+    from .control.closed_loop import ClosedLoop, LoopError, LoopSettings, write_trial_video
     from .model import ModelFormatError, load_model
     from .perception import SearchError, SearchSettings
     from .world import IngredientError, Kitchen, WorldConfigError, WorldUnstableError, default_catalogue, world_preset
@@ -199,9 +202,7 @@ def run(
     with atomic_path(out / f"{stem}.json") as tmp:
         tmp.write_text(json.dumps(record.to_dict(), indent=2))
     if video is not None:
-        traces = {key: record.arrays[key] for key in ("joints", "force", "tactile", "grip")}
-        write_episode_video(record.arrays["image"], traces, video, phase_boundary=kitchen.config.stir_steps,
-                            title=f"{chosen.name} {kitchen.amount:g} {chosen.kind.amount_unit}, seed {seed}")
+        write_trial_video(record, video, kitchen.config.stir_steps, kitchen.config.control_hz)
     stages = record.stages
     typer.echo(f"tool: {record.first_tool or 'none'} (right: {stages['right_tool']}), mean grip {record.mean_grip:.1f} N")
     typer.echo("stages: " + ", ".join(f"{name} {'ok' if stages[name] else 'FAILED'}"
@@ -220,7 +221,7 @@ def evaluate(
     out: Path = typer.Option(..., help="study folder (created; a rerun resumes it)"),
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
     seeds: int = typer.Option(2, min=1, help="seeds per ingredient and amount"),
-    conditions: str = typer.Option("fast,mean", help="latent search per condition: fast | paper | mean (no perception)"),
+    conditions: str = typer.Option("fast,mean", help="per condition: fast | paper (latent search) | mean (no perception) | demonstrator (the scripted ceiling)"),
     preset: str = typer.Option("quick", help="world preset"),
     workers: int = typer.Option(2, min=1, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),

@@ -85,3 +85,24 @@ def test_the_gripper_latches_closed_until_the_prediction_clearly_opens(setup, mo
     assert sent == [0.06, 0.03, 0.0, 0.0, 0.0, 0.05, 0.03, 0.0]
     raw = ClosedLoop(model, LoopSettings(close_below=None))
     assert float(raw.action_from([None])[6]) == 0.01
+
+
+def test_the_motor_rows_are_the_commands_sent_or_the_measured_angles_as_the_model_was_trained(setup):
+    import dataclasses
+
+    from toolsense.world.kitchen import Observation
+
+    model, world, catalogue = setup
+    observation = Observation(np.zeros((world.image_height, world.image_width, 3), np.uint8),
+                              joints=np.full(7, 0.01), grip=np.array([20.0]), force=np.zeros(6), tactile=np.zeros(4))
+    command = np.array([0.1, -0.2, 0.3, -0.1, 0.2, 0.05, 0.04, 20.0])
+    assert model.config.model.motor_source == "command"
+    rows = ClosedLoop(model).io_rows([observation], [command])
+    np.testing.assert_allclose(model.split_io(rows[0])["motor"], command[:7], atol=1e-5)
+    observed = dataclasses.replace(model, config=dataclasses.replace(
+        model.config, model=dataclasses.replace(model.config.model, motor_source="observed")))
+    rows = ClosedLoop(observed).io_rows([observation], [command])
+    np.testing.assert_allclose(observed.split_io(rows[0])["motor"], observation.joints, atol=1e-5)
+    record = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5))).run(
+        Kitchen(catalogue["rice"], 300, world), seed=1, keep_arrays=True)
+    assert record.arrays["command"].shape == (world.motion_steps, 8)

@@ -11,7 +11,7 @@ import pytest
 import safetensors.torch
 import torch
 
-from toolsense.model.checkpoint import ModelFormatError, load_model
+from toolsense.model.checkpoint import FORMAT_VERSION, ModelFormatError, load_model
 from toolsense.model.config import Modalities
 
 
@@ -48,7 +48,7 @@ def test_the_directory_holds_the_documented_files(model_dir: Path) -> None:
     header = (model_dir / "latent_codes.csv").read_text().splitlines()[0]
     assert header == "index,name,ingredient,amount,cs0_0,cs0_1,cs0_2"
     document = json.loads((model_dir / "model.json").read_text())
-    assert document["format_version"] == 1 and document["modalities"] == "image+force+tactile"
+    assert document["format_version"] == FORMAT_VERSION and document["modalities"] == "image+force+tactile"
     assert set(document["normalization"]) == {"motor", "tactile", "force", "grip"}
 
 
@@ -87,16 +87,16 @@ def test_a_changed_cs0_table_size_and_a_missing_tensor(model_dir: Path) -> None:
     path = model_dir / "weights.safetensors"
     tensors = safetensors.torch.load_file(path)
     tensors["latent.initial_slow_states"] = tensors["latent.initial_slow_states"][:5]
-    safetensors.torch.save_file(tensors, path, metadata={"format_version": "1"})
+    safetensors.torch.save_file(tensors, path, metadata={"format_version": str(FORMAT_VERSION)})
     refused(model_dir, "weights.safetensors", "'latent.initial_slow_states'", "(5, 3)")
     del tensors["mtrnn.bias"]
-    safetensors.torch.save_file(tensors, path, metadata={"format_version": "1"})
+    safetensors.torch.save_file(tensors, path, metadata={"format_version": str(FORMAT_VERSION)})
     refused(model_dir, "weights.safetensors", "'mtrnn.bias'", "missing")
 
 
 def test_another_format_version_is_refused(model_dir: Path) -> None:
-    edit_json(model_dir, lambda d: d.update(format_version=2))
-    refused(model_dir, "model.json", "'format_version'", "2")
+    edit_json(model_dir, lambda d: d.update(format_version=FORMAT_VERSION + 1))
+    refused(model_dir, "model.json", "'format_version'", str(FORMAT_VERSION + 1))
 
 
 def test_modalities_must_match_what_the_caller_expects(model_dir: Path) -> None:

@@ -22,7 +22,7 @@ from refusals import FUZZ, edited, garbage, json_text, loaded_or_refused, refuse
 from synthetic_sequences import two_families
 
 from toolsense.model.cae import CAE
-from toolsense.model.checkpoint import (CURVES_CSV, LATENT_CODES, MODEL_JSON, WEIGHTS,
+from toolsense.model.checkpoint import (CURVES_CSV, FORMAT_VERSION, LATENT_CODES, MODEL_JSON, WEIGHTS,
                                         ModelFormatError, load_model, save_model)
 from toolsense.model.config import EXPERIMENT_2_INPUT_SETS, Modalities, preset
 from toolsense.model.mtrnn import MTRNN
@@ -223,7 +223,7 @@ def test_weights_of_another_shape_dtype_or_value_are_refused_naming_the_tensor(
 @given(variant=variants, metadata=st.one_of(st.none(), st.dictionaries(
     st.sampled_from(["format_version", "other"]), st.text(max_size=4), max_size=2)))
 def test_weights_metadata_of_another_version_is_refused(saved, variant: str, metadata) -> None:
-    if metadata and metadata.get("format_version") == "1":
+    if metadata and metadata.get("format_version") == str(FORMAT_VERSION):
         return
     with copy_of(saved[variant]) as directory:
         path = directory / WEIGHTS

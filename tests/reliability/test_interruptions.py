@@ -36,7 +36,7 @@ from toolsense.model.training import train_model
 config = preset("tiny")
 config = dataclasses.replace(config, train=dataclasses.replace(config.train, mtrnn_epochs=2500, checkpoint_every_s=0.2))
 cae = config.model.cae
-train_model(load_sequences(sys.argv[1], cae.image_height, cae.image_width), config, sys.argv[2])
+train_model(load_sequences(sys.argv[1], cae.image_height, cae.image_width, config.model.motor_source), config, sys.argv[2])
 """]
 
 

@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from ..data.images import ImageSizeError, fit_image_size
+from ..data.media import write_episode_video
 from ..model.mtrnn import mix_feedback
 from ..model.normalize import assemble_io
 from ..model.trained import TrainedModel
@@ -108,10 +110,17 @@ class ClosedLoop:
         except ImageSizeError as error:
             raise LoopError(str(error)) from None
 
-    def io_rows(self, observations: list[Observation]) -> np.ndarray:
-        """The (T, io) matrix of observations in the model's layout: CAE features and scaled data."""
+    def io_rows(self, observations: list[Observation], commands: list[np.ndarray]) -> np.ndarray:
+        """The (T, io) matrix in the model's layout: CAE features and scaled data.
+
+        ``commands[t]`` is the action in force when ``observations[t]`` was taken; the motor
+        values are those commands' joints and opening, or the measured ones, as the model was
+        trained (``ModelConfig.motor_source``).
+        """
+        motor = (np.stack([c[:7] for c in commands]) if self.model.config.model.motor_source == "command"
+                 else np.stack([o.joints for o in observations]))
         blocks = {
-            "motor": np.stack([o.joints for o in observations]),
+            "motor": motor,
             "grip": np.stack([o.grip for o in observations]),
             "force": np.stack([o.force for o in observations]),
             "tactile": np.stack([o.tactile for o in observations]),
@@ -141,9 +150,11 @@ class ClosedLoop:
         kitchen.reset(seed)
         self._closed = False
         stirring: list[Observation] = []
+        stirring_commands: list[np.ndarray] = []
         for t in range(config.stir_steps):
             stirring.append(kitchen.step(kitchen.stir_action(t)))
-        observed = self.io_rows(stirring)
+            stirring_commands.append(kitchen.command)
+        observed = self.io_rows(stirring, stirring_commands)
         result = search_latent(self.model, observed, self.settings.search)
         mtrnn = self.model.mtrnn
         device = self.model.device
@@ -158,7 +169,8 @@ class ClosedLoop:
                 prediction = mtrnn.prediction(internal)
         kitchen.remove_spatula()
         monitor = TrialMonitor(kitchen, self.settings.judge)
-        grips, images, traces = [], [], {key: [] for key in ("joints", "grip", "force", "tactile")}
+        grips, images, commands = [], [], []
+        traces: dict[str, list[np.ndarray]] = {key: [] for key in ("joints", "grip", "force", "tactile")}
         step_seconds = 0.0
         for _ in range(config.motion_steps):
             tick = time.perf_counter()
@@ -169,11 +181,12 @@ class ClosedLoop:
             grips.append(float(kitchen.command[7]))
             tick = time.perf_counter()
             with torch.no_grad():
-                live = torch.as_tensor(self.io_rows([observation]), dtype=torch.float32, device=device)
+                live = torch.as_tensor(self.io_rows([observation], [kitchen.command]), dtype=torch.float32, device=device)
                 internal = mtrnn.step(internal, mix_feedback(prediction, live, self.generation_rate))
                 prediction = mtrnn.prediction(internal)
             step_seconds += time.perf_counter() - tick
             if keep_arrays:
+                commands.append(kitchen.command)
                 images.append(observation.image)
                 for key in traces:
                     traces[key].append(getattr(observation, key))
@@ -184,7 +197,9 @@ class ClosedLoop:
             arrays = {"image": np.stack([o.image for o in stirring] + images),
                       **{key: np.concatenate([np.stack([getattr(o, key) for o in stirring]), np.stack(v)])
                          for key, v in traces.items()},
-                      "search_loss": np.asarray(result.loss_curve)}
+                      "search_loss": np.asarray(result.loss_curve),
+                      "command": np.stack(commands),  # (motion steps, 8): what the network sent
+                      "perception_io": observed}  # the scaled stirring data the search explained
         return TrialRecord(
             ingredient=kitchen.ingredient.name, amount=kitchen.amount, unit=kitchen.ingredient.kind.amount_unit,
             seed=int(seed), search_mode=result.mode, slow_state=[float(v) for v in result.slow_state],
@@ -195,3 +210,10 @@ class ClosedLoop:
             first_tool=record.first_tool, mean_grip=float(np.mean(grips)) if grips else 0.0,
             stages=record.to_dict(), step_ms=1000.0 * step_seconds / max(config.motion_steps, 1), arrays=arrays,
         )
+
+
+def write_trial_video(record: TrialRecord, path: str | Path, stir_steps: int, control_hz: float) -> Path:
+    """The camera view of a trial kept with ``keep_arrays`` beside its sensor traces."""
+    traces = {key: record.arrays[key] for key in ("joints", "force", "tactile", "grip")}
+    return write_episode_video(record.arrays["image"], traces, path, control_hz=control_hz, phase_boundary=stir_steps,
+                               title=f"{record.ingredient} {record.amount:g} {record.unit}, seed {record.seed}")

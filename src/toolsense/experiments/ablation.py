@@ -45,7 +45,7 @@ def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name
             config = model_preset(model_preset_name, Modalities.parse(name))
             if sequences is None:
                 cae = config.model.cae
-                sequences = load_sequences(data, cae.image_height, cae.image_width)
+                sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
             train_model(sequences, config, model_dir)
         evaluate(model_dir, folder / "eval", specs, ("fast",), workers=workers, settings=settings)
         progress(f"{name}: trained and studied")

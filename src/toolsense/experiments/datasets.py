@@ -8,11 +8,19 @@ import numpy as np
 
 from ..data.episodes import DatasetError, list_episodes, read_episode
 from ..data.images import ImageSizeError, fit_image_size
+from ..model.config import MOTOR_SOURCES
 from ..model.sequences import SequenceArrays
 
 
-def load_sequences(folder: str | Path, image_height: int, image_width: int) -> list[SequenceArrays]:
-    """Every valid episode in ``folder`` as a SequenceArrays; the first invalid file stops it."""
+def load_sequences(folder: str | Path, image_height: int, image_width: int,
+                   motor_source: str = "command") -> list[SequenceArrays]:
+    """Every valid episode in ``folder`` as a SequenceArrays; the first invalid file stops it.
+
+    ``motor_source`` (``ModelConfig.motor_source``): the motor values are the recorded commands
+    (6 joint targets and the gripper opening) or the measured joint angles and opening.
+    """
+    if motor_source not in MOTOR_SOURCES:
+        raise ValueError(f"motor_source: expected one of {', '.join(MOTOR_SOURCES)}, got {motor_source!r}")
     paths = list_episodes(folder)
     if not paths:
         raise DatasetError(f"{folder}: no episodes (*.h5)")
@@ -26,7 +34,8 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int) -> l
             raise DatasetError(str(error)) from None
         sequences.append(SequenceArrays(
             image=image,
-            joints=obs["joints"].astype(np.float32), grip=obs["grip"].astype(np.float32),
+            joints=(episode.command[:, :7] if motor_source == "command" else obs["joints"]).astype(np.float32),
+            grip=obs["grip"].astype(np.float32),
             force=obs["force"].astype(np.float32), tactile=obs["tactile"].astype(np.float32),
             ingredient=episode.meta.ingredient, amount=float(episode.meta.amount), name=path.stem,
         ))

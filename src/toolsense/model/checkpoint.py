@@ -1,6 +1,6 @@
 """The model directory: writing it atomically and reading it back without executing code.
 
-Files (``FORMAT_VERSION`` 1):
+Files (``FORMAT_VERSION`` 2; 2 added ``config.model.motor_source``):
 
 - ``model.json``: format and version, the full `RunConfig` (sizes, modalities, training), the
   IO layout, the normalisation bounds, and what the training data were (count, length,
@@ -39,7 +39,7 @@ from toolsense.model.trained import (LatentCode, TrainedModel, TrainingCurves,
                                      resolve_device)
 
 FORMAT_NAME = "toolsense-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 MODEL_JSON = "model.json"
 WEIGHTS = "weights.safetensors"
 LATENT_CODES = "latent_codes.csv"

@@ -25,6 +25,7 @@ GRIP_SIZE = 1
 FORCE_SIZE = 6
 TACTILE_SIZE = 4
 
+MOTOR_SOURCES: tuple[str, ...] = ("command", "observed")
 OptimizerName = Literal["sgd", "adam"]
 PresetName = Literal["tiny", "quick", "paper"]
 PRESET_NAMES: tuple[str, ...] = ("tiny", "quick", "paper")
@@ -218,11 +219,27 @@ EXPERIMENT_2_INPUT_SETS: tuple[Modalities, ...] = (
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Everything that fixes the model's shapes."""
+    """Everything that fixes the model's shapes and what its motor dimensions mean.
+
+    ``motor_source`` says what the 7 motor values are. The paper's robot learns and is sent its
+    joint angles, and a stiff industrial arm is where it is told to be. The simulated arm's
+    position servos lag their targets (over the demonstrations the grip point trails the command
+    by 3.5-5 mm median, 11-17 mm at the 90th percentile, and stays a few mm above it while the
+    turner is pressed onto the pot's bottom), so a network that predicts *measured* angles and
+    sends them as targets adds a second lag and lifts the tool off the bottom. ``command`` (the
+    default): the motor values are the joint targets and gripper opening the demonstrator sent —
+    what the network then sends is what the demonstration sent; force, touch and the camera still
+    carry what really happened. ``observed``: the measured joint angles and gripper opening.
+    """
 
     cae: CAEConfig = field(default_factory=CAEConfig)
     mtrnn: MTRNNConfig = field(default_factory=MTRNNConfig)
     modalities: Modalities = field(default_factory=Modalities)
+    motor_source: str = "command"
+
+    def __post_init__(self) -> None:
+        if self.motor_source not in MOTOR_SOURCES:
+            _fail("model.motor_source", f"must be one of {', '.join(MOTOR_SOURCES)}", self.motor_source)
 
     @property
     def io_layout(self) -> tuple[IOBlock, ...]:
