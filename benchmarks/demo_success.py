@@ -29,21 +29,11 @@ from toolsense.world.ingredients import Kind  # noqa: E402
 
 def run_trial(kitchen: Kitchen, seed: int, variant: str) -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
-    from toolsense.control.demonstrator import Demonstrator
-    from toolsense.world.judge import TrialMonitor
+    from toolsense.control.demonstrator import demonstration_trial
 
-    kitchen.reset(seed)
-    for t in range(kitchen.config.stir_steps):
-        kitchen.step(kitchen.stir_action(t))
-    kitchen.remove_spatula()
-    actions, choices = Demonstrator(np.random.default_rng(seed + 1000), variant).plan(kitchen)
-    monitor = TrialMonitor(kitchen)
-    for action in actions:
-        kitchen.step(action)
-        monitor.observe()
-    record = monitor.verdict()
+    record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000))
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
-            "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip,
+            "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
             "failure": record.failure}
 
 

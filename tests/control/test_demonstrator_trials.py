@@ -9,13 +9,12 @@ property's doing, not a broken world.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import toolsense  # noqa: F401
-from toolsense.control.demonstrator import Demonstrator
+from toolsense.control.demonstrator import demonstration_trial
 from toolsense.world import Kitchen, default_catalogue, world_preset
-from toolsense.world.judge import StageRecord, TrialMonitor
+from toolsense.world.judge import StageRecord
 
 SEED = 0
 
@@ -31,16 +30,7 @@ def world():
 
 
 def _trial(kitchen: Kitchen, variant: str) -> StageRecord:
-    kitchen.reset(SEED)
-    for t in range(kitchen.config.stir_steps):
-        kitchen.step(kitchen.stir_action(t))
-    kitchen.remove_spatula()
-    actions, _ = Demonstrator(np.random.default_rng(SEED), variant).plan(kitchen)
-    monitor = TrialMonitor(kitchen)
-    for action in actions:
-        kitchen.step(action)
-        monitor.observe()
-    return monitor.verdict()
+    return demonstration_trial(kitchen, SEED, variant)[0]
 
 
 def _failed_stage(record: StageRecord) -> str:

@@ -18,13 +18,21 @@ def test_reproduce_runs_every_step_and_a_rerun_changes_nothing(tmp_path):
     assert len(list((tmp_path / "data").glob("*.h5"))) == 4
     assert (tmp_path / "model" / "weights.safetensors").exists()
     summary = json.loads((tmp_path / "eval_trained" / "summary.json").read_text())
-    assert set(summary["conditions"]) == {"fast", "mean"}
+    assert set(summary["conditions"]) == {"fast", "mean", "demonstrator"}
     assert summary["conditions"]["fast"]["planned"] == 3  # bread 1 and 2 blocks, tofu 1 block
     report = (tmp_path / "report.md").read_text()
     for needle in ("## trained ingredients", "## untrained ingredients", "## Latent space", "## Beside the paper",
-                   "71.7 %", "no active perception", "Wilson"):
+                   "71.7 %", "no active perception", "the ceiling", "Wilson", "## Looked at closely"):
         assert needle in report, needle
     assert (tmp_path / "stages.png").stat().st_size > 10_000 and (tmp_path / "latent" / "latent_pca.png").exists()
+    showcase = tmp_path / "showcase"
+    for name in ("latent_search.png", "trajectories.png", "videos/milk_600_seed0.mp4"):
+        assert (showcase / name).stat().st_size > 10_000, name
+    search = json.loads((showcase / "showcase.json").read_text())["search"]
+    assert search["paper"]["iterations"] == 200 and search["fast"]["final_loss"] <= search["paper"]["final_loss"]
+    shown = json.loads((showcase / "trials" / "milk_600_seed0.json").read_text())
+    studied = json.loads((tmp_path / "eval_untrained" / "fast" / "milk_600_seed0.json").read_text())
+    assert shown["slow_state"] == studied["slow_state"] and shown["stages"] == studied["stages"]
 
     records = {p: p.read_bytes() for p in tmp_path.rglob("*.json") if "eval_" in str(p) and p.name != "summary.json"}
     again = runner.invoke(app, ["reproduce", "--preset", "smoke", "--out", str(tmp_path), "--workers", "2"])

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..world.ingredients import Kind
 from ..world.kinematics import ArmIK, IKError, Pose
+from ..world.judge import StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen
 from ..world.scene import LEVEL_TILT, TURNER_BLADE
 from ..world.scripted import (Segment, ScoopSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
@@ -54,6 +55,7 @@ CARRY_HEIGHT = 0.16  # working point above the pot bottom / bowl while carrying 
 # 1 cm above it, or it resists the sweep until the fingers give and the ladle is wrenched out.
 DEEP_BED_ML = 450.0
 LIP_PRESS_SHALLOW, LIP_PRESS_DEEP = 0.004, -0.01
+TURNER_PRESS = 0.002  # m: the blade is aimed this far below the pot's bottom while it slides
 TURNER_DIG_DEG = -6.0  # the blade's tip a little down, onto the bottom, while sliding under a block
 WRONG_TURNER_CARRY_DEG = -40.0  # wrong_tilt: tan(40 deg) = 0.84, beyond every block's friction
 
@@ -242,7 +244,7 @@ class Demonstrator:
             # rise straight up, but with the level cup's rim clear of the far wall
             end_x, end_y = c.approach_x, min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
         else:
-            press = bottom - 0.002
+            press = bottom - TURNER_PRESS
             out += [
                 low(2.5, c.approach_x, c.approach_y, rim + 0.03, dig, yaw),  # over the pot, lined up
                 low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
@@ -301,6 +303,29 @@ class Demonstrator:
         return actions[:steps], choices
 
 
+def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
+                        rng: np.random.Generator | None = None) -> tuple[StageRecord, DemoChoices | None]:
+    """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
+
+    The fixed stirring, the gap, then the planned motion part; the natural variation draws from
+    ``rng`` (default: seeded with ``seed``). A plan out of the arm's reach is a trial in which
+    nothing was grasped, and its record says why.
+    """
+    kitchen.reset(seed)
+    for t in range(kitchen.config.stir_steps):
+        kitchen.step(kitchen.stir_action(t))
+    kitchen.remove_spatula()
+    monitor = TrialMonitor(kitchen)
+    try:
+        actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant).plan(kitchen)
+    except IKError as error:
+        return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
+    for action in actions:
+        kitchen.step(action)
+        monitor.observe()
+    return monitor.verdict(), choices
+
+
 def demonstrator_planner(rng: np.random.Generator, variant: str = "correct") -> Callable[[Kitchen], tuple[np.ndarray, dict]]:
     """A ``MotionPlanner`` for ``toolsense.data.recording``: kitchen -> (actions, choices dict)."""
     demonstrator = Demonstrator(rng, variant)
@@ -312,5 +337,6 @@ def demonstrator_planner(rng: np.random.Generator, variant: str = "correct") -> 
     return planner
 
 
-__all__ = ["DemoChoices", "Demonstrator", "VARIANTS", "block_slide", "demonstrator_planner", "expected_load_g",
+__all__ = ["DemoChoices", "Demonstrator", "VARIANTS", "block_slide", "demonstration_trial", "demonstrator_planner",
+           "expected_load_g",
            "grip_for"]

@@ -2,7 +2,8 @@
 
 A study is a list of trials (ingredient, amount, seed) run under one or more *conditions*: the
 latent search that sets Cs(0) — ``fast`` or ``paper`` (active perception) or ``mean`` (the baseline
-without it: the mean training latent, whatever was sensed). Every trial writes its record as JSON
+without it: the mean training latent, whatever was sensed) — or ``demonstrator``: the scripted
+demonstrator on the same trials, the ceiling (it knows the ingredient; the model is not used). Every trial writes its record as JSON
 under ``OUT/<condition>/`` (atomically), so re-running the same command skips finished trials and
 an interrupted study resumes where it stopped. Records hold no wall-clock times, so the same
 command with the same seeds writes byte-identical records; times go to the summary.
@@ -26,7 +27,7 @@ from ..atomic import atomic_path
 from ..world import default_catalogue, world_preset
 from ..world.judge import STAGES
 
-CONDITIONS = ("fast", "paper", "mean")
+CONDITIONS = ("fast", "paper", "mean", "demonstrator")
 
 
 @dataclass(frozen=True)
@@ -70,16 +71,31 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
     import torch
 
     from ..control.closed_loop import ClosedLoop, LoopSettings
+    from ..control.demonstrator import demonstration_trial
     from ..model import load_model
     from ..perception import SearchSettings
     from ..world import Kitchen
     from ..world.kitchen import WorldUnstableError
 
     torch.set_num_threads(1)
-    model = load_model(model_dir)
-    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode=condition)))
     ingredient = default_catalogue(ingredients_file)[specs[0].ingredient]
-    kitchen = Kitchen(ingredient, specs[0].amount, world_preset(settings.world_preset).replace(render=model.config.model.modalities.image))
+    world = world_preset(settings.world_preset)
+    if condition == "demonstrator":
+        kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=False))
+
+        def run(seed: int) -> dict[str, Any]:
+            record, choices = demonstration_trial(kitchen, seed)
+            return {"ingredient": record.ingredient, "amount": record.amount, "unit": record.unit, "seed": seed,
+                    "first_tool": record.first_tool, "stages": record.to_dict(),
+                    "choices": choices.to_dict() if choices is not None else None}
+    else:
+        model = load_model(model_dir)
+        loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode=condition)))
+        kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=model.config.model.modalities.image))
+
+        def run(seed: int) -> dict[str, Any]:
+            return loop.run(kitchen, seed).to_dict()
+
     results = []
     for spec in specs:
         invalid: list[dict[str, Any]] = []
@@ -88,12 +104,11 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
         for retry in range(settings.invalid_retries + 1):
             seed = spec.seed + retry * settings.seed_stride
             try:
-                trial = loop.run(kitchen, seed)
+                record = run(seed)
             except WorldUnstableError as error:
                 invalid.append({"seed": seed, "reason": str(error)})
                 continue
-            record = trial.to_dict()
-            timing = {"search_seconds": record.pop("search_seconds"), "step_ms": record.pop("step_ms")}
+            timing = {key: record.pop(key) for key in ("search_seconds", "step_ms") if key in record}
             document = {"status": "valid", "condition": condition, "requested_seed": spec.seed, **record,
                         "invalid_attempts": invalid}
             break

@@ -18,6 +18,7 @@ CONDITION_NAMES = {
     "fast": "active perception (fast search)",
     "paper": "active perception (paper search)",
     "mean": "no active perception (Cs(0) = mean training latent)",
+    "demonstrator": "scripted demonstrator (the ceiling)",
 }
 # The paper's figures (Saito et al., RA-L 2021, Sec. VI), quoted for comparison.
 PAPER = {
@@ -101,10 +102,40 @@ def stage_figure(studies: dict[str, dict[str, Any]], path: Path) -> Path:
     return path
 
 
+def _relative(path: Path, run_dir: Path) -> Path:
+    return path.relative_to(run_dir) if path.is_relative_to(run_dir) else path
+
+
+def _showcase_section(showcase_dir: Path, run_dir: Path) -> list[str]:
+    """The trials looked at closely: Fig. 7 (latent search), Fig. 8 (generated motion), videos."""
+    index = _read(showcase_dir / "showcase.json")
+    if index is None:
+        return []
+    folder = _relative(showcase_dir, run_dir)
+    search = index["search"]
+    paper, fast = search["paper"], search["fast"]
+    lines = ["", "## Looked at closely", "",
+             f"Latent search on the stirring data of {search['trial']} (untrained, seed {search['seed']}), like the "
+             f"paper's Fig. 7: `paper` (descent from 0) reached loss {paper['final_loss']:.4g} after "
+             f"{paper['iterations']} iterations in {paper['seconds']:.1f} s; `fast` reached {fast['final_loss']:.4g} "
+             f"after {fast['iterations']} in {fast['seconds']:.2f} s.", "",
+             f"![latent search]({folder}/latent_search.png)", "",
+             "Generated motion (the paper's Fig. 8): the commands sent in the motion part, solid for the untrained "
+             "ingredient, dotted for the trained one.", "", f"![generated motion]({folder}/trajectories.png)", "",
+             "| trial (seed, fast search) | first tool | outcome | record | video |", "|---|---|---|---|---|"]
+    for stem, trial in index["trials"].items():
+        video = f"videos/{stem}.mp4"
+        outcome = "served" if trial["success"] else trial["failure"]
+        lines.append(f"| {stem} | {trial['first_tool'] or 'none'} | {outcome} | [json]({folder}/trials/{stem}.json) | "
+                     + (f"[mp4]({folder}/{video})" if video in index["files"] else "") + " |")
+    return lines
+
+
 def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | None = None,
-                 header: list[str] | None = None, ablation: dict[str, Path] | None = None) -> Path:
-    """``report.md`` in ``run_dir`` from the studies' summaries (name -> folder), the latent analysis
-    and the modality ablation's studies (input set -> folder)."""
+                 header: list[str] | None = None, ablation: dict[str, Path] | None = None,
+                 showcase_dir: Path | None = None) -> Path:
+    """``report.md`` in ``run_dir`` from the studies' summaries (name -> folder), the latent analysis,
+    the modality ablation's studies (input set -> folder) and the trials looked at closely."""
     summaries = {name: s for name, folder in studies.items() if (s := _read(folder / "summary.json")) is not None}
     ablated = {name: s for name, folder in (ablation or {}).items() if (s := _read(folder / "summary.json")) is not None}
     lines = ["# toolsense report", ""] + (header or [])
@@ -113,7 +144,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
     for name, summary in summaries.items():
         folder = studies[name]
         lines += ["", f"## {name}", "",
-                  f"Per-trial records: `{folder.relative_to(run_dir) if folder.is_relative_to(run_dir) else folder}/<condition>/*.json`; "
+                  f"Per-trial records: `{_relative(folder, run_dir)}/<condition>/*.json`; "
                   "stages are cumulative; cells: successes/valid trials (rate, Wilson 95 % interval).", ""]
         lines += _stage_table(summary)
         seeds = sorted({seed for result in summary["conditions"].values() for seed in result["seeds"]})
@@ -123,6 +154,8 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines += ["", "![stage success](stages.png)"]
     if ablated:
         lines += ["", "## Modality ablation (trained ingredients, active perception)", ""] + _ablation_table(ablated)
+    if showcase_dir is not None:
+        lines += _showcase_section(showcase_dir, run_dir)
     latent = _read(latent_dir / "latent.json") if latent_dir is not None else None
     if latent is not None:
         rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(latent["contribution"]))
@@ -130,7 +163,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines += ["", "## Latent space (Cs(0) PCA)", "", f"Contribution: {rates}.",
                   f"Tool separability (best single threshold on one component): {seps}; the tool lies on "
                   f"PC{latent['tool_component']}.", "",
-                  f"![Cs(0) PCA]({(latent_dir / 'latent_pca.png').relative_to(run_dir) if latent_dir.is_relative_to(run_dir) else latent_dir / 'latent_pca.png'})"]
+                  f"![Cs(0) PCA]({_relative(latent_dir / 'latent_pca.png', run_dir)})"]
     lines += ["", "## Beside the paper", "", "| measure | paper | here |", "|---|---|---|"]
     untrained = summaries.get("untrained ingredients", {}).get("conditions", {}).get("fast")
     if untrained:

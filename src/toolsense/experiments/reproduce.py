@@ -1,4 +1,4 @@
-"""The whole study in one call: collect -> train -> closed-loop studies -> latent PCA -> report.
+"""The whole study in one call: collect -> train -> closed-loop studies -> shown trials -> latent PCA -> report.
 
 Each step writes into its own folder of the run and is skipped (or resumed) when its output is
 already complete, so an interrupted ``reproduce`` picks up where it stopped: collection skips
@@ -25,6 +25,7 @@ from .datasets import load_sequences
 from .evaluate import EvaluateSettings, default_trials, evaluate
 from .latent import write_latent_experiment
 from .report import write_report
+from .showcase import ShowcaseSettings, write_showcase
 
 
 @dataclass(frozen=True)
@@ -35,15 +36,20 @@ class ReproducePreset:
     seeds: int  # per ingredient and amount, in each study
     trained: str  # trial set of the trained-ingredient study (see ``evaluate.default_trials``)
     untrained: str  # ... and of the generalisation study
+    showcase: ShowcaseSettings  # the trials looked at closely (Figs. 7-8, videos)
 
 
 REPRODUCE_PRESETS = {
     # seconds: four demonstrations, a tiny model, a handful of trials (tests)
-    "smoke": ReproducePreset("smoke", "tiny", "smoke", 1, "bread,tofu", "milk"),
+    "smoke": ReproducePreset("smoke", "tiny", "smoke", 1, "bread,tofu", "milk",
+                             ShowcaseSettings(untrained=("milk", 600.0), trained=("bread", 1.0), videos=(("milk", 600.0),),
+                                              references=(("bread", 1.0), ("tofu", 1.0)), paper_iterations=200,
+                                              world_preset="smoke")),
     # a 2-core laptop: the paper's 48 demonstrations, 2 seeds per pair
-    "quick": ReproducePreset("quick", "quick", "quick", 2, "trained", "untrained"),
+    "quick": ReproducePreset("quick", "quick", "quick", 2, "trained", "untrained", ShowcaseSettings()),
     # the paper's sizes: 5 trials per ingredient (Sec. VI)
-    "paper": ReproducePreset("paper", "paper", "paper", 5, "trained", "untrained"),
+    "paper": ReproducePreset("paper", "paper", "paper", 5, "trained", "untrained",
+                             ShowcaseSettings(world_preset="paper")),
 }
 
 
@@ -66,13 +72,14 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
     tick = time.perf_counter()
     config = model_preset(chosen.model)
     cae = config.model.cae
-    sequences = load_sequences(data, cae.image_height, cae.image_width)
+    sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
     train_model(sequences, config, model_dir)
     progress(f"train: {len(sequences)} sequences ({time.perf_counter() - tick:.0f} s)")
 
     settings = EvaluateSettings(world_preset=chosen.world)
-    for name, study, trials, conditions in (("trained", trained_study, chosen.trained, ("fast", "mean")),
-                                            ("untrained", untrained_study, chosen.untrained, ("fast",))):
+    # the scripted demonstrator on the same trials is the ceiling; the mean latent, the floor
+    for name, study, trials, conditions in (("trained", trained_study, chosen.trained, ("fast", "mean", "demonstrator")),
+                                            ("untrained", untrained_study, chosen.untrained, ("fast", "demonstrator"))):
         tick = time.perf_counter()
         evaluate(model_dir, study, default_trials(trials, chosen.seeds), conditions, workers=workers, settings=settings)
         progress(f"study of {name} ingredients ({time.perf_counter() - tick:.0f} s)")
@@ -85,6 +92,9 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
                            trained={"image,force,tactile": model_dir}, progress=progress)
         progress(f"modality ablation ({time.perf_counter() - tick:.0f} s)")
 
+    tick = time.perf_counter()
+    write_showcase(model_dir, run_dir / "showcase", chosen.showcase)
+    progress(f"shown trials: latent search, generated motion, videos ({time.perf_counter() - tick:.0f} s)")
     write_latent_experiment(load_model(model_dir), run_dir / "latent", untrained_study)
     header = [f"Preset `{preset_name}`: collect `{chosen.collect}`, model `{chosen.model}`, world `{chosen.world}`, "
               f"{chosen.seeds} seed(s) per ingredient and amount. Training set: {len(sequences)} demonstrations "
@@ -92,4 +102,4 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
     if not with_ablation:
         header.append("The modality ablation was not run (`--with-ablation`).")
     return write_report(run_dir, {"trained ingredients": trained_study, "untrained ingredients": untrained_study},
-                        run_dir / "latent", header, ablation=studies)
+                        run_dir / "latent", header, ablation=studies, showcase_dir=run_dir / "showcase")
