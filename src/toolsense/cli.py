@@ -225,6 +225,8 @@ def evaluate(
     preset: str = typer.Option("quick", help="world preset"),
     workers: int = typer.Option(2, min=1, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
+    feedback_rate: Optional[float] = typer.Option(None, min=0.0, max=1.0, help="share of the network's own "
+                                                  "prediction in its input while generating (default: the model's)"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from rich.progress import Progress
@@ -246,7 +248,8 @@ def evaluate(
         _fail(str(error))
     with Progress() as progress:
         task = progress.add_task("trials", total=len(specs) * len(chosen))
-        summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=EvaluateSettings(world_preset=preset),
+        settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate)
+        summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
                                ingredients_file=file, progress=lambda line: (progress.console.print(line),
                                                                               progress.advance(task)))
     for condition, result in summary["conditions"].items():

@@ -38,8 +38,12 @@ def test_paper_preset_has_table_i_and_ii_and_the_papers_training() -> None:
 
 
 def test_quick_preset_narrows_the_cae_and_subsamples_frames_but_keeps_the_mtrnn() -> None:
+    import dataclasses
+
     quick, paper = preset("quick"), preset("paper")
-    assert quick.model.mtrnn == paper.model.mtrnn
+    # the same network and training feedback; only motion generation takes less live data
+    assert dataclasses.replace(quick.model.mtrnn, feedback_rate_generation=0.8) == paper.model.mtrnn
+    assert paper.model.mtrnn.feedback_rate_generation == 0.8 < quick.model.mtrnn.feedback_rate_generation
     assert max(quick.model.cae.channels) < max(paper.model.cae.channels)
     assert quick.train.cae_frame_stride > 1
     assert quick.train.mtrnn_optimizer == quick.train.cae_optimizer == "adam"

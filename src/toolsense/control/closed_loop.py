@@ -45,7 +45,8 @@ class LoopError(ValueError):
 @dataclass(frozen=True)
 class LoopSettings:
     search: SearchSettings = SearchSettings()
-    entry_feedback_rate: float | None = None  # None: the model's generation feedback rate
+    generation_feedback_rate: float | None = None  # None: the model's (0.8 in the paper)
+    entry_feedback_rate: float | None = None  # None: the generation feedback rate
     judge: JudgeSettings = JudgeSettings()
     # The finger servos track the commanded opening, squeezing with at most the grip strength, so
     # a predicted opening a few millimetres short of "closed" (the network's regression error) is
@@ -97,8 +98,12 @@ class ClosedLoop:
         self.settings = settings
         config = model.config.model
         self.layout = config.io_layout
-        self.generation_rate = config.mtrnn.feedback_rate_generation
+        self.generation_rate = (settings.generation_feedback_rate if settings.generation_feedback_rate is not None
+                                else config.mtrnn.feedback_rate_generation)
         self.entry_rate = settings.entry_feedback_rate if settings.entry_feedback_rate is not None else self.generation_rate
+        for name, rate in (("generation_feedback_rate", self.generation_rate), ("entry_feedback_rate", self.entry_rate)):
+            if not 0.0 <= rate <= 1.0:
+                raise LoopError(f"loop settings: field {name!r}: must be within [0, 1], got {rate!r}")
         self.cae = config.cae
         self._closed = False  # the gripper latch (see ``LoopSettings.close_below``)
 

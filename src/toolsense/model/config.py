@@ -223,10 +223,10 @@ class ModelConfig:
 
     ``motor_source`` says what the 7 motor values are. The paper's robot learns and is sent its
     joint angles, and a stiff industrial arm is where it is told to be. The simulated arm's
-    position servos lag their targets (over the demonstrations the grip point trails the command
-    by 3.5-5 mm median, 11-17 mm at the 90th percentile, and stays a few mm above it while the
-    turner is pressed onto the pot's bottom), so a network that predicts *measured* angles and
-    sends them as targets adds a second lag and lifts the tool off the bottom. ``command`` (the
+    position servos lag their targets (over the 48 demonstrations the measured grip point is
+    4.4 mm from the commanded one at the median, 14.8 mm at the 90th percentile:
+    ``benchmarks/servo_lag.py``), so a network that predicts *measured* angles and sends them as
+    targets trails the demonstration by that lag again. ``command`` (the
     default): the motor values are the joint targets and gripper opening the demonstrator sent —
     what the network then sends is what the demonstration sent; force, touch and the camera still
     carry what really happened. ``observed``: the measured joint angles and gripper opening.
@@ -388,6 +388,10 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
       20,000 MTRNN epochs: on the 48 demonstrations, 5,000 left the generated grip point 17 mm
       (median) from the demonstrations' and no closed-loop trial succeeded; 20,000 bring it to
       10 mm and the first successes (``benchmarks/rollout_precision.py``, ``toolsense evaluate``).
+      Motion generation mixes in 5 % live data (feedback rate 0.95) instead of the paper's 20 %:
+      closed loop on the demonstrations' own worlds (the training seeds, not a study's), the
+      quick model served 4 of 24 trials at 0.8, 7 at 0.95 and 9 at 1.0; the network answers live
+      data it was trained to see only 10 % of (0.9 in training) poorly, and 0.95 keeps it online.
     - ``tiny``: tiny images and networks so that the tests train a model in seconds.
     """
     chosen = modalities or Modalities()
@@ -400,8 +404,8 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
                               checkpoint_every_s=120.0))
     elif name == "quick":
         run = RunConfig(
-            model=ModelConfig(cae=CAEConfig(channels=(8, 16, 32, 64, 128)), mtrnn=MTRNNConfig(),
-                              modalities=chosen),
+            model=ModelConfig(cae=CAEConfig(channels=(8, 16, 32, 64, 128)),
+                              mtrnn=MTRNNConfig(feedback_rate_generation=0.95), modalities=chosen),
             train=TrainConfig(cae_optimizer="adam", cae_learning_rate=1e-3, cae_epochs=40,
                               cae_batch_size=32, cae_frame_stride=10, mtrnn_optimizer="adam",
                               mtrnn_learning_rate=1e-3, mtrnn_gradient_clip=0.01,
