@@ -106,3 +106,12 @@ def test_the_motor_rows_are_the_commands_sent_or_the_measured_angles_as_the_mode
     record = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5))).run(
         Kitchen(catalogue["rice"], 300, world), seed=1, keep_arrays=True)
     assert record.arrays["command"].shape == (world.motion_steps, 8)
+
+
+def test_feedback_rates_outside_zero_to_one_are_refused(setup):
+    model, _, _ = setup
+    assert ClosedLoop(model, LoopSettings(generation_feedback_rate=1.0)).entry_rate == 1.0
+    with pytest.raises(LoopError, match="generation_feedback_rate"):
+        ClosedLoop(model, LoopSettings(generation_feedback_rate=1.5))
+    with pytest.raises(LoopError, match="entry_feedback_rate"):
+        ClosedLoop(model, LoopSettings(entry_feedback_rate=-0.1))

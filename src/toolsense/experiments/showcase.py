@@ -162,14 +162,18 @@ def write_showcase(model_dir: str | Path, out: str | Path, settings: ShowcaseSet
     records: dict[Pair, TrialRecord] = {}
     files: list[str] = []
     threads = torch.get_num_threads()
-    for pair in dict.fromkeys((settings.untrained, settings.trained, *settings.videos)):
-        kitchen = Kitchen(catalogue[pair[0]], pair[1], world)
-        torch.set_num_threads(1)  # as in the studies' workers: the same trial, bit for bit
-        try:
-            records[pair] = record = loop.run(kitchen, settings.seed, keep_arrays=True)
-        finally:
-            torch.set_num_threads(threads)
-            kitchen.close()
+    torch.set_num_threads(1)  # as in the studies' workers: the same trials, bit for bit
+    try:
+        for pair in dict.fromkeys((settings.untrained, settings.trained, *settings.videos)):
+            kitchen = Kitchen(catalogue[pair[0]], pair[1], world)
+            try:
+                records[pair] = loop.run(kitchen, settings.seed, keep_arrays=True)
+            finally:
+                kitchen.close()
+        search = search_figure(model, records[settings.untrained], settings, out / "latent_search.png")
+    finally:
+        torch.set_num_threads(threads)
+    for pair, record in records.items():
         stem = _stem(pair, settings.seed)
         with atomic_path(out / "trials" / f"{stem}.json") as tmp:
             tmp.write_text(json.dumps(record.to_dict(), indent=2))
@@ -177,7 +181,6 @@ def write_showcase(model_dir: str | Path, out: str | Path, settings: ShowcaseSet
         if pair in settings.videos:
             write_trial_video(record, out / "videos" / f"{stem}.mp4", world.stir_steps, world.control_hz)
             files.append(f"videos/{stem}.mp4")
-    search = search_figure(model, records[settings.untrained], settings, out / "latent_search.png")
     trajectory_figure(records[settings.untrained], records[settings.trained], out / "trajectories.png",
                       world.control_hz)
     files += ["latent_search.png", "trajectories.png"]
