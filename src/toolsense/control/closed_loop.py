@@ -8,7 +8,8 @@ One trial (paper, Sec. III-B and IV-B):
    search Cs(0) by Eq. 8 (``toolsense.perception``);
 3. the gap: the spatula is taken away (not sensed, as in the paper);
 4. motion generation at 10 Hz: every step the live observation is mixed with the network's own
-   prediction at the generation feedback rate (0.8: 20 % live data), the MTRNN steps once, and
+   prediction at the generation feedback rate (the paper's 0.8, 20 % live data; a model setting
+   and ``LoopSettings.generation_feedback_rate``), the MTRNN steps once, and
    the predicted joint angles, gripper opening and grip strength are sent to the robot;
 5. the four-stage judge scores the trial.
 

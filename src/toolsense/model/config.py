@@ -387,7 +387,8 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
       the MTRNN's gradient norm clipped (measured: without it Adam's loss spikes by 10-100x).
       20,000 MTRNN epochs: on the 48 demonstrations, 5,000 left the generated grip point 17 mm
       (median) from the demonstrations' and no closed-loop trial succeeded; 20,000 bring it to
-      10 mm and the first successes (``benchmarks/rollout_precision.py``, ``toolsense evaluate``).
+      10 mm and the first successes (``benchmarks/rollout_precision.py``, ``toolsense evaluate``;
+      measured with ``motor_source="observed"``).
       Motion generation mixes in 5 % live data (feedback rate 0.95) instead of the paper's 20 %:
       closed loop on the demonstrations' own worlds (the training seeds, not a study's), the
       quick model served 4 of 24 trials at 0.8, 7 at 0.95 and 9 at 1.0; the network answers live
