@@ -184,6 +184,7 @@ def run(
 
     from .atomic import atomic_path
     from .control.closed_loop import ClosedLoop, LoopError, LoopSettings, write_trial_video
+    from .experiments.evaluate import TrialSpec
     from .model import ModelFormatError, load_model
     from .perception import SearchError, SearchSettings
     from .world import IngredientError, Kitchen, WorldConfigError, WorldUnstableError, default_catalogue, world_preset
@@ -198,7 +199,7 @@ def run(
         _fail(str(error))
     except WorldUnstableError as error:
         _fail(f"unstable simulation (trial invalid): {error}")
-    stem = f"{chosen.name.replace(' ', '_')}_{kitchen.amount:g}_seed{seed}"
+    stem = TrialSpec(chosen.name, kitchen.amount, seed).stem
     with atomic_path(out / f"{stem}.json") as tmp:
         tmp.write_text(json.dumps(record.to_dict(), indent=2))
     if video is not None:
@@ -317,20 +318,20 @@ def experiment_ablation(
     world: str = typer.Option("quick", help="world preset of the trials (the one the data was recorded in)"),
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
     seeds: int = typer.Option(2, min=1, help="seeds per ingredient and amount"),
-    sets: str = typer.Option(";".join(("image,force,tactile", "image,force", "image,tactile", "image", "force,tactile")),
-                             help="input sets, separated by ';'"),
+    sets: Optional[str] = typer.Option(None, help="input sets, separated by ';' (default: the paper's five, "
+                                       "image,force,tactile;image,force;image,tactile;image;force,tactile)"),
     workers: int = typer.Option(2, min=1, help="worker processes"),
 ) -> None:
     """Experiment 2: one model per input set, each run on the trained ingredients; writes OUT/report.md."""
     from .data.episodes import DatasetError
-    from .experiments.ablation import ablation as run_ablation
+    from .experiments.ablation import INPUT_SETS, ablation as run_ablation
     from .experiments.evaluate import EvaluateSettings, default_trials
     from .experiments.report import write_report
     from .model import ModelFormatError, SequenceFormatError, TrainingStateError
     from .model.config import ConfigError, Modalities
     from .world import IngredientError, WorldConfigError, world_preset
 
-    chosen = tuple(item.strip() for item in sets.split(";") if item.strip())
+    chosen = INPUT_SETS if sets is None else tuple(item.strip() for item in sets.split(";") if item.strip())
     try:
         for item in chosen:
             Modalities.parse(item)

@@ -13,13 +13,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-from ..model.config import Modalities, preset as model_preset
+from ..model.config import EXPERIMENT_2_INPUT_SETS, Modalities, preset as model_preset
 from ..model.training import train_model
 from .datasets import load_sequences
 from .evaluate import EvaluateSettings, TrialSpec, evaluate
 
-# The paper's input sets (motor and grip always enter).
-INPUT_SETS = ("image,force,tactile", "image,force", "image,tactile", "image", "force,tactile")
+# The paper's input sets (motor and grip always enter), in the CLI's spelling.
+INPUT_SETS = tuple(",".join(modalities.names) for modalities in EXPERIMENT_2_INPUT_SETS)
 
 
 def set_folder(name: str) -> str:

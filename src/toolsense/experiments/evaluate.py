@@ -4,9 +4,10 @@ A study is a list of trials (ingredient, amount, seed) run under one or more *co
 latent search that sets Cs(0) — ``fast`` or ``paper`` (active perception) or ``mean`` (the baseline
 without it: the mean training latent, whatever was sensed) — or ``demonstrator``: the scripted
 demonstrator on the same trials, the ceiling (it knows the ingredient; the model is not used).
-Every trial writes its record as JSON under ``OUT/<condition>/`` (atomically), so re-running the same command skips finished trials and
-an interrupted study resumes where it stopped. Records hold no wall-clock times, so the same
-command with the same seeds writes byte-identical records; times go to the summary.
+Every trial writes its record as JSON under ``OUT/<condition>/`` (atomically), so re-running the
+same command skips finished trials and an interrupted study resumes where it stopped. Records
+hold no wall-clock times, so the same command with the same seeds writes byte-identical records;
+times go to the summary.
 
 Unstable physics (NaN, a body shot off, solver warnings) makes a trial *invalid*, not failed: it
 is retried with the next derived seed up to ``invalid_retries`` times (the seeds tried are in the

@@ -45,13 +45,18 @@ def _stage_cells(result: dict[str, Any]) -> list[str]:
     return cells
 
 
-def _stage_table(summary: dict[str, Any]) -> list[str]:
-    lines = ["| condition | valid (invalid) | " + " | ".join(s.replace("_", " ") for s in (*STAGES, "success")) + " |",
-             "|---|---|" + "---|" * (len(STAGES) + 1)]
-    for condition, result in summary["conditions"].items():
-        lines.append(f"| {CONDITION_NAMES.get(condition, condition)} | {result['valid']} ({result['invalid']}) | "
-                     + " | ".join(_stage_cells(result)) + " |")
+def _stage_rows(first_column: str, rows: list[tuple[str, dict[str, Any]]]) -> list[str]:
+    """A table of (label, condition result) rows: trial counts, then each stage's cells."""
+    lines = [f"| {first_column} | valid (invalid) | " + " | ".join(s.replace("_", " ") for s in (*STAGES, "success"))
+             + " |", "|---|---|" + "---|" * (len(STAGES) + 1)]
+    for label, result in rows:
+        lines.append(f"| {label} | {result['valid']} ({result['invalid']}) | " + " | ".join(_stage_cells(result)) + " |")
     return lines
+
+
+def _stage_table(summary: dict[str, Any]) -> list[str]:
+    return _stage_rows("condition", [(CONDITION_NAMES.get(condition, condition), result)
+                                     for condition, result in summary["conditions"].items()])
 
 
 def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
@@ -65,13 +70,8 @@ def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
 
 
 def _ablation_table(summaries: dict[str, dict[str, Any]]) -> list[str]:
-    lines = ["| inputs (+ motor, grip) | valid (invalid) | " + " | ".join(s.replace("_", " ") for s in (*STAGES, "success"))
-             + " |", "|---|---|" + "---|" * (len(STAGES) + 1)]
-    for name, summary in summaries.items():
-        result = summary["conditions"]["fast"]
-        lines.append(f"| {name.replace(',', '+')} | {result['valid']} ({result['invalid']}) | "
-                     + " | ".join(_stage_cells(result)) + " |")
-    return lines
+    return _stage_rows("inputs (+ motor, grip)", [(name.replace(",", "+"), summary["conditions"]["fast"])
+                                                  for name, summary in summaries.items()])
 
 
 def stage_figure(studies: dict[str, dict[str, Any]], path: Path) -> Path:

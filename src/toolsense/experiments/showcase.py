@@ -30,6 +30,7 @@ from ..model import load_model
 from ..model.trained import TrainedModel
 from ..perception import SearchSettings, search_latent
 from ..world import Kitchen, default_catalogue, world_preset
+from .evaluate import TrialSpec
 
 Pair = tuple[str, float]  # (ingredient, amount)
 
@@ -46,7 +47,8 @@ class ShowcaseSettings:
 
 
 def _stem(pair: Pair, seed: int) -> str:
-    return f"{pair[0].replace(' ', '_')}_{pair[1]:g}_seed{seed}"
+    """The study's name for this trial, so a shown trial's files match its record under ``eval_*``."""
+    return TrialSpec(pair[0], pair[1], seed).stem
 
 
 def search_figure(model: TrainedModel, record: TrialRecord, settings: ShowcaseSettings, path: Path) -> dict[str, Any]:
