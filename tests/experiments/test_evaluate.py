@@ -34,10 +34,13 @@ def test_a_study_records_every_trial_resumes_and_repeats_byte_for_byte(model_dir
     mean = [json.loads((tmp_path / "a" / "mean" / f"{s.stem}.json").read_text()) for s in SPECS]
     assert mean[0]["slow_state"] == mean[1]["slow_state"]  # no perception: one Cs(0) for all
     assert "search_seconds" not in mean[0] and "step_ms" not in mean[0]
+    assert 0.0 <= mean[0]["generation_feedback_rate"] <= 1.0 and 0.0 <= mean[0]["entry_feedback_rate"] <= 1.0
 
     ran_again: list[str] = []
     evaluate(model_dir, tmp_path / "a", SPECS, ("fast", "mean"), workers=2, settings=TINY, progress=ran_again.append)
     assert ran_again == []  # everything was already recorded
+    only_fast = evaluate(model_dir, tmp_path / "a", SPECS, ("fast",), workers=1, settings=TINY)
+    assert list(only_fast["conditions"]) == ["fast", "mean"]  # the summary keeps what was recorded before
 
     evaluate(model_dir, tmp_path / "b", SPECS, ("fast", "mean"), workers=1, settings=TINY)
     for condition in ("fast", "mean"):

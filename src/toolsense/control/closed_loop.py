@@ -74,6 +74,8 @@ class TrialRecord:
     search_loss: float
     search_iterations: int
     search_seconds: float
+    generation_feedback_rate: float  # alpha of Eq. 4: the share of the network's own prediction in its input
+    entry_feedback_rate: float  # ... while re-running the stirring steps from the found Cs(0)
     nearest_training: dict[str, Any]
     first_tool: str | None
     mean_grip: float
@@ -211,6 +213,7 @@ class ClosedLoop:
             seed=int(seed), search_mode=result.mode, slow_state=[float(v) for v in result.slow_state],
             search_loss=float(result.loss), search_iterations=result.iterations,
             search_seconds=float(result.seconds),
+            generation_feedback_rate=float(self.generation_rate), entry_feedback_rate=float(self.entry_rate),
             nearest_training={"index": nearest.index, "name": nearest.name, "ingredient": nearest.ingredient,
                               "amount": nearest.amount},
             first_tool=record.first_tool, mean_grip=float(np.mean(grips)) if grips else 0.0,

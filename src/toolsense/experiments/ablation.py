@@ -29,13 +29,16 @@ def set_folder(name: str) -> str:
 def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name: str = "quick",
              input_sets: tuple[str, ...] = INPUT_SETS, workers: int = 2,
              settings: EvaluateSettings = EvaluateSettings(), trained: dict[str, Path] | None = None,
+             studies: dict[str, Path] | None = None,
              progress: Callable[[str], None] = lambda line: None) -> dict[str, Path]:
     """Train and study every input set; returns input set -> its study folder.
 
     ``trained`` maps input sets to models already trained on ``data`` with ``model_preset_name``
-    (the main model of a study: image+force+tactile), which are studied instead of retrained.
+    (the main model of a study: image+force+tactile), which are studied instead of retrained;
+    ``studies`` maps input sets to study folders to use instead of ``<set>/eval`` (the main study's,
+    whose ``fast`` trials on ``specs`` are then not run again).
     """
-    studies: dict[str, Path] = {}
+    found: dict[str, Path] = {}
     sequences = None
     for name in input_sets:
         folder = out / set_folder(name)
@@ -47,7 +50,8 @@ def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name
                 cae = config.model.cae
                 sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
             train_model(sequences, config, model_dir)
-        evaluate(model_dir, folder / "eval", specs, ("fast",), workers=workers, settings=settings)
+        study = (studies or {}).get(name, folder / "eval")
+        evaluate(model_dir, study, specs, ("fast",), workers=workers, settings=settings)
         progress(f"{name}: trained and studied")
-        studies[name] = folder / "eval"
-    return studies
+        found[name] = study
+    return found

@@ -186,10 +186,17 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
 
 
 def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) -> dict[str, Any]:
-    """Per condition: trials, invalid ones, and each stage's successes with Wilson intervals."""
+    """Per condition: trials, invalid ones, and each stage's successes with Wilson intervals.
+
+    Conditions recorded in ``out`` by earlier runs are summarised too, after the ones asked for:
+    a study run again with one condition must not drop the others from its summary.
+    """
     summary: dict[str, Any] = {"conditions": {}}
-    for condition in conditions:
+    on_disk = tuple(c for c in CONDITIONS if c not in conditions and (out / c).is_dir())
+    for condition in (*conditions, *on_disk):
         documents = [d for d in (_read_record(record_path(out, condition, s)) for s in specs) if d is not None]
+        if condition in on_disk and not documents:
+            continue
         valid = [d for d in documents if d["status"] == "valid"]
         stages = {}
         for stage in (*STAGES, "success"):

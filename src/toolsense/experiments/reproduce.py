@@ -89,7 +89,8 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
         tick = time.perf_counter()
         studies = ablation(data, run_dir / "ablation", default_trials(chosen.trained, chosen.seeds),
                            model_preset_name=chosen.model, workers=workers, settings=settings,
-                           trained={"image,force,tactile": model_dir}, progress=progress)
+                           trained={"image,force,tactile": model_dir}, studies={"image,force,tactile": trained_study},
+                           progress=progress)
         progress(f"modality ablation ({time.perf_counter() - tick:.0f} s)")
 
     tick = time.perf_counter()
