@@ -228,14 +228,19 @@ def evaluate(
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
     feedback_rate: Optional[float] = typer.Option(None, min=0.0, max=1.0, help="share of the network's own "
                                                   "prediction in its input while generating (default: the model's)"),
+    sensor_balance: str = typer.Option("sum", help="Eq. 8's weighting of the modalities: sum (the paper's: "
+                                       "by dimensions) | per_modality (each modality the same)"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from rich.progress import Progress
 
     from .experiments.evaluate import CONDITIONS, EvaluateSettings, default_trials, evaluate as run_evaluate
     from .model import ModelFormatError, load_model
+    from .perception import SENSOR_BALANCES
     from .world import IngredientError, WorldConfigError, world_preset
 
+    if sensor_balance not in SENSOR_BALANCES:
+        _fail(f"--sensor-balance: unknown {sensor_balance!r}; known: {', '.join(SENSOR_BALANCES)}")
     chosen = tuple(c.strip() for c in conditions.split(",") if c.strip())
     unknown = [c for c in chosen if c not in CONDITIONS]
     if unknown or not chosen:
@@ -249,7 +254,8 @@ def evaluate(
         _fail(str(error))
     with Progress() as progress:
         task = progress.add_task("trials", total=len(specs) * len(chosen))
-        settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate)
+        settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
+                                    sensor_balance=sensor_balance)
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
                                ingredients_file=file, progress=lambda line: (progress.console.print(line),
                                                                               progress.advance(task)))

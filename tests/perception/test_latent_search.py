@@ -9,7 +9,7 @@ import torch
 from synthetic_sequences import two_families
 from toolsense.model.config import preset
 from toolsense.model.training import train_model
-from toolsense.perception import SearchError, SearchSettings, search_latent
+from toolsense.perception import SearchError, SearchSettings, search_latent, sensor_weights
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +54,8 @@ def test_bad_settings_and_observations_are_refused(trained):
     model, _ = trained
     with pytest.raises(SearchError, match="'mode'"):
         SearchSettings(mode="guess")
+    with pytest.raises(SearchError, match="'sensor_balance'"):
+        SearchSettings(sensor_balance="loudest")
     with pytest.raises(SearchError, match="observations"):
         search_latent(model, np.zeros((5, 3)))
     with pytest.raises(SearchError, match="NaN"):
@@ -69,3 +71,27 @@ def test_mean_mode_ignores_what_was_sensed(trained):
     np.testing.assert_allclose(first.slow_state, table.mean(dim=0).numpy(), atol=1e-6)
     np.testing.assert_array_equal(first.slow_state, other.slow_state)
     assert first.iterations == 0 and first.loss > 0
+
+
+def test_per_modality_balance_weighs_each_modality_the_same(trained):
+    """Eq. 8 summed by modality: each modality's weights add up to the same share, and the loss of
+    a candidate is the per-modality mean errors' sum, scaled to the number of sensor dimensions."""
+    model, sequences = trained
+    config = model.config.model
+    assert sensor_weights(model, "sum") is None
+    weights = np.array(sensor_weights(model, "per_modality"))
+    indices = config.sensor_indices
+    blocks = [b for b in config.io_layout if b.name in ("image", "tactile", "force")]
+    assert len(blocks) >= 2 and weights.sum() == pytest.approx(len(indices))
+    shares = [weights[[indices.index(i) for i in range(b.start, b.stop)]].sum() for b in blocks]
+    np.testing.assert_allclose(shares, len(indices) / len(blocks))
+
+    table = model.initial_slow_states()
+    observed = generated_from(model, 0.5 * (table[0] + table[1]), sequences[0], steps=20)
+    predictions = model.rollout(table[:1], observed, feedback_rate=1.0).predictions[0].detach().numpy()
+    squared = (predictions - observed[1:]) ** 2  # predictions[t] is that of T(t + 1)
+    expected = sum(len(indices) / len(blocks) * squared[:, b.start:b.stop].sum() / (b.stop - b.start) for b in blocks)
+    balanced = float(model.perception_losses(table[:1], observed, tuple(weights))[0])
+    assert balanced == pytest.approx(float(expected), rel=1e-5)
+    assert float(model.perception_losses(table[:1], observed)[0]) == pytest.approx(
+        float(squared[:, list(indices)].sum()), rel=1e-5)

@@ -70,6 +70,7 @@ class TrialRecord:
     unit: str
     seed: int
     search_mode: str
+    sensor_balance: str  # how the modalities weighed in the search's Eq. 8
     slow_state: list[float]
     search_loss: float
     search_iterations: int
@@ -210,7 +211,8 @@ class ClosedLoop:
                       "perception_io": observed}  # the scaled stirring data the search explained
         return TrialRecord(
             ingredient=kitchen.ingredient.name, amount=kitchen.amount, unit=kitchen.ingredient.kind.amount_unit,
-            seed=int(seed), search_mode=result.mode, slow_state=[float(v) for v in result.slow_state],
+            seed=int(seed), search_mode=result.mode, sensor_balance=self.settings.search.sensor_balance,
+            slow_state=[float(v) for v in result.slow_state],
             search_loss=float(result.loss), search_iterations=result.iterations,
             search_seconds=float(result.seconds),
             generation_feedback_rate=float(self.generation_rate), entry_feedback_rate=float(self.entry_rate),

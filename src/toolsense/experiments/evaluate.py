@@ -49,6 +49,7 @@ class EvaluateSettings:
     seed_stride: int = 1000  # an invalid trial's retry k runs with seed + k * seed_stride
     generation_feedback_rate: float | None = None  # None: the model's (``LoopSettings``)
     entry_feedback_rate: float | None = None
+    sensor_balance: str = "sum"  # Eq. 8's weighting of the modalities (``SearchSettings.sensor_balance``)
 
 
 def trial_specs(catalogue_names: list[str], amounts: dict[str, list[float]], seeds: list[int]) -> list[TrialSpec]:
@@ -93,7 +94,7 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                     "choices": choices.to_dict() if choices is not None else None}
     else:
         model = load_model(model_dir)
-        loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode=condition),
+        loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode=condition, sensor_balance=settings.sensor_balance),
                                               generation_feedback_rate=settings.generation_feedback_rate,
                                               entry_feedback_rate=settings.entry_feedback_rate))
         kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=model.config.model.modalities.image))

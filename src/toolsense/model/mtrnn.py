@@ -125,13 +125,15 @@ class MTRNN(nn.Module):
 
     def perception_losses(self, candidate_slow_states: Tensor, observations: Tensor,
                           sensor_indices: tuple[int, ...] | Tensor,
-                          feedback_rate: float | None = None) -> Tensor:
+                          feedback_rate: float | None = None,
+                          sensor_weights: tuple[float, ...] | None = None) -> Tensor:
         """Eq. 8 for K candidate Cs(0) at once: (K,) losses, differentiable w.r.t. the candidates.
 
         ``observations`` (L, io) or (K, L, io) are T(0) .. T(t_ap) of the active perception part
         (pass the first t_ap + 1 frames); only the sensor dimensions enter the error, the feedback
         rate defaults to the perception rate (1.0, closed loop), and the weights are frozen (no
         gradient flows to them, so the backward pass skips the weight-gradient product).
+        ``sensor_weights`` scales each listed dimension's squared error (default 1: Eq. 8 as published).
         """
         rate = self.config.feedback_rate_perception if feedback_rate is None else feedback_rate
         count = candidate_slow_states.shape[0]
@@ -139,7 +141,8 @@ class MTRNN(nn.Module):
             observations = observations.unsqueeze(0)
         observations = observations.expand(count, -1, -1)
         mask = torch.zeros(self.io_size, dtype=observations.dtype, device=observations.device)
-        mask[torch.as_tensor(sensor_indices, dtype=torch.long, device=mask.device)] = 1.0
+        mask[torch.as_tensor(sensor_indices, dtype=torch.long, device=mask.device)] = (
+            1.0 if sensor_weights is None else torch.as_tensor(sensor_weights, dtype=mask.dtype, device=mask.device))
         return sequence_losses(self.weight.detach(), self.bias.detach(), self.time_constants,
                                candidate_slow_states, observations, rate, mask,
                                scratch=self._scratch)

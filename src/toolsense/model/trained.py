@@ -102,12 +102,14 @@ class TrainedModel:
         return self.mtrnn.rollout(initial_slow_state.to(self.device, torch.float32), observed,
                                   feedback_rate, steps)
 
-    def perception_losses(self, candidate_slow_states: Tensor,
-                          observations: np.ndarray | Tensor) -> Tensor:
-        """Eq. 8 for K candidates (K, slow) over IO observations T(0) .. T(t_ap), (L, io)."""
+    def perception_losses(self, candidate_slow_states: Tensor, observations: np.ndarray | Tensor,
+                          sensor_weights: tuple[float, ...] | None = None) -> Tensor:
+        """Eq. 8 for K candidates (K, slow) over IO observations T(0) .. T(t_ap), (L, io).
+
+        ``sensor_weights``: one per index of ``config.model.sensor_indices`` (default 1 each)."""
         observed = torch.as_tensor(observations, dtype=torch.float32, device=self.device)
         return self.mtrnn.perception_losses(candidate_slow_states, observed,
-                                            self.config.model.sensor_indices)
+                                            self.config.model.sensor_indices, sensor_weights=sensor_weights)
 
 
 def io_matrix(config: ModelConfig, normalizer: IONormalizer, sequence: SequenceArrays,

@@ -11,6 +11,12 @@ over the active perception steps with respect to Cs(0) alone. Two modes:
 - ``mean``: no search at all, Cs(0) = the mean of the training latents — the baseline *without*
   active perception: whatever the model then does, it did not learn from what it sensed.
 
+Eq. 8 sums the squared error over every sensor dimension, so a modality weighs by its number of
+dimensions: with 15 image features, 4 tactile and 6 force values the camera has 15 of the 25, and
+an ingredient that looks like a trained one can be taken for it even when it feels different. ``sensor_balance = "per_modality"`` (ours, a setting; ``"sum"`` is the paper's)
+divides each modality's error by its number of dimensions, so each present modality weighs the
+same; the weights are scaled to sum to the number of sensor dimensions, keeping the loss's scale.
+
 Both return the Cs(0) found, the loss curve, and the loss of every training latent (how familiar
 the ingredient looks: a low minimum means it resembles a trained one).
 """
@@ -26,6 +32,8 @@ import torch
 from ..model.trained import TrainedModel
 
 MODES = ("paper", "fast", "mean")
+SENSOR_BALANCES = ("sum", "per_modality")
+SENSOR_BLOCKS = ("image", "tactile", "force")
 
 
 class SearchError(ValueError):
@@ -42,10 +50,14 @@ class SearchSettings:
     fast_max_iterations: int = 400
     fast_patience: int = 25  # stop after this many iterations without a relative gain ...
     fast_tolerance: float = 1e-4  # ... larger than this
+    sensor_balance: str = "sum"  # how the modalities weigh in Eq. 8 (see the module's docstring)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise SearchError(f"search settings: field 'mode': expected one of {MODES}, got {self.mode!r}")
+        if self.sensor_balance not in SENSOR_BALANCES:
+            raise SearchError(f"search settings: field 'sensor_balance': expected one of {SENSOR_BALANCES}, "
+                              f"got {self.sensor_balance!r}")
         for name in ("paper_iterations", "fast_candidates", "fast_max_iterations", "fast_patience"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -72,6 +84,17 @@ class SearchResult:
         return int(np.argmin(self.training_losses))
 
 
+def sensor_weights(model: TrainedModel, balance: str) -> tuple[float, ...] | None:
+    """Weights of ``model.config.model.sensor_indices`` in Eq. 8 (None: 1 each, the paper's sum)."""
+    if balance == "sum":
+        return None
+    blocks = [block for block in model.config.model.io_layout if block.name in SENSOR_BLOCKS]
+    total = sum(block.stop - block.start for block in blocks)
+    by_index = {i: total / (len(blocks) * (block.stop - block.start)) for block in blocks
+                for i in range(block.start, block.stop)}
+    return tuple(by_index[i] for i in model.config.model.sensor_indices)
+
+
 def search_latent(model: TrainedModel, observations: np.ndarray, settings: SearchSettings = SearchSettings(),
                   record_every: int = 50) -> SearchResult:
     """Eq. 8 search over ``observations``: the IO matrix of the perception part, T(0) .. T(t_ap)."""
@@ -83,14 +106,15 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
         raise SearchError("observations: contain NaN or inf")
     start = time.perf_counter()
     target = torch.as_tensor(observed, device=model.device)
+    weights = sensor_weights(model, settings.sensor_balance)
     table = model.initial_slow_states()
     with torch.no_grad():
-        training_losses = model.perception_losses(table, target).cpu().numpy()
+        training_losses = model.perception_losses(table, target, weights).cpu().numpy()
     slow = table.shape[1]
     if settings.mode == "mean":
         mean = table.mean(dim=0, keepdim=True)
         with torch.no_grad():
-            loss = float(model.perception_losses(mean, target)[0])
+            loss = float(model.perception_losses(mean, target, weights)[0])
         return SearchResult(mean[0].detach().cpu().numpy().copy(), loss, [loss], training_losses, 0,
                             time.perf_counter() - start, settings.mode)
     if settings.mode == "paper":
@@ -108,7 +132,7 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
     done = 0
     for done in range(1, iterations + 1):
         optimizer.zero_grad()
-        losses = model.perception_losses(candidates, target)
+        losses = model.perception_losses(candidates, target, weights)
         index = int(torch.argmin(losses))
         value = float(losses[index].detach())
         if value < best_loss * (1 - settings.fast_tolerance):
