@@ -28,20 +28,21 @@ def generated_from(model, slow_state: torch.Tensor, first_datum_of, steps: int) 
     return np.concatenate([io[:1], predictions[: steps - 1]])
 
 
-@pytest.mark.parametrize("mode", ["fast", "paper"])
-def test_search_recovers_a_known_initial_slow_state(trained, mode):
+@pytest.mark.parametrize("mode,optimizer", [("fast", "lbfgs"), ("fast", "adam"), ("paper", "lbfgs")])
+def test_search_recovers_a_known_initial_slow_state(trained, mode, optimizer):
     model, sequences = trained
     table = model.initial_slow_states()
     truth = 0.75 * table[0] + 0.25 * table[2]  # near family 0, not any training latent
     observed = generated_from(model, truth, sequences[0], steps=20)
-    settings = SearchSettings(mode=mode, paper_iterations=3000, paper_learning_rate=0.05)
+    settings = SearchSettings(mode=mode, fast_optimizer=optimizer, paper_iterations=3000, paper_learning_rate=0.05)
     result = search_latent(model, observed, settings)
     between = float(torch.linalg.norm(table[0] - table[1]))
     error = float(np.linalg.norm(result.slow_state - truth.numpy()))
     print(f"{mode}: loss {result.loss_curve[0]:.2e} -> {result.loss:.2e} after {result.iterations} iterations, "
           f"Cs(0) error {error:.3f} (families {between:.3f} apart), nearest training {result.nearest_training}")
-    # measured: fast 9e-5 -> 2e-12, error 0.000; paper (3000 plain steps from 0) 1.9 -> 0.04, error
-    # 0.28 with families 0.69 apart: plain descent reaches the right family, not the exact point
+    # measured (pytest -s): fast with L-BFGS 3e-5 -> 2e-8 in 12 evaluations, error 0.000; paper
+    # (3000 plain steps from 0) 3.2 -> 6e-3, error 0.04 with families 0.70 apart: plain descent
+    # gets near, not onto, the point
     if mode == "fast":
         assert result.loss < 1e-3 and error < 0.1 * between
     else:
@@ -54,6 +55,8 @@ def test_bad_settings_and_observations_are_refused(trained):
     model, _ = trained
     with pytest.raises(SearchError, match="'mode'"):
         SearchSettings(mode="guess")
+    with pytest.raises(SearchError, match="'fast_optimizer'"):
+        SearchSettings(fast_optimizer="newton")
     with pytest.raises(SearchError, match="'sensor_balance'"):
         SearchSettings(sensor_balance="loudest")
     with pytest.raises(SearchError, match="observations"):

@@ -7,7 +7,11 @@ over the active perception steps with respect to Cs(0) alone. Two modes:
 - ``paper``: plain gradient descent from Cs(0) = 0 for a fixed number of iterations (10,000 in the
   paper; its step size is not given, so ``paper_learning_rate`` is our choice, a setting);
 - ``fast``: score every training sequence's learned Cs(0) in one batched forward pass, refine
-  the best few together with Adam, stop when the best loss stops improving;
+  the best few together — with L-BFGS (strong-Wolfe line search; ``fast_optimizer``) until the
+  loss changes by less than ``fast_tolerance`` of itself, or with Adam until the best loss stops
+  improving for ``fast_patience`` iterations. Ten numbers and a smooth loss suit a quasi-Newton
+  method: on two training episodes' stirring L-BFGS settled in 0.38 s where Adam took 1.3 s
+  (``benchmarks/perception_speed.py``);
 - ``mean``: no search at all, Cs(0) = the mean of the training latents — the baseline *without*
   active perception: whatever the model then does, it did not learn from what it sensed.
 
@@ -32,6 +36,7 @@ import torch
 from ..model.trained import TrainedModel
 
 MODES = ("paper", "fast", "mean")
+FAST_OPTIMIZERS = ("lbfgs", "adam")
 SENSOR_BALANCES = ("sum", "per_modality")
 SENSOR_BLOCKS = ("image", "tactile", "force")
 
@@ -46,7 +51,8 @@ class SearchSettings:
     paper_iterations: int = 10_000
     paper_learning_rate: float = 1e-3
     fast_candidates: int = 4
-    fast_learning_rate: float = 0.05
+    fast_optimizer: str = "lbfgs"
+    fast_learning_rate: float = 0.05  # Adam's step (L-BFGS takes its own along its line search)
     fast_max_iterations: int = 400
     fast_patience: int = 25  # stop after this many iterations without a relative gain ...
     fast_tolerance: float = 1e-4  # ... larger than this
@@ -55,6 +61,9 @@ class SearchSettings:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise SearchError(f"search settings: field 'mode': expected one of {MODES}, got {self.mode!r}")
+        if self.fast_optimizer not in FAST_OPTIMIZERS:
+            raise SearchError(f"search settings: field 'fast_optimizer': expected one of {FAST_OPTIMIZERS}, "
+                              f"got {self.fast_optimizer!r}")
         if self.sensor_balance not in SENSOR_BALANCES:
             raise SearchError(f"search settings: field 'sensor_balance': expected one of {SENSOR_BALANCES}, "
                               f"got {self.sensor_balance!r}")
@@ -119,31 +128,54 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
                             time.perf_counter() - start, settings.mode)
     if settings.mode == "paper":
         candidates = torch.zeros(1, slow, device=model.device, requires_grad=True)
-        optimizer = torch.optim.SGD([candidates], lr=settings.paper_learning_rate)
         iterations, patience = settings.paper_iterations, None
     else:
         best = np.argsort(training_losses)[: settings.fast_candidates]
         candidates = table[torch.as_tensor(best, device=model.device)].clone().requires_grad_(True)
-        optimizer = torch.optim.Adam([candidates], lr=settings.fast_learning_rate)
         iterations, patience = settings.fast_max_iterations, settings.fast_patience
     curve: list[float] = []
     trajectory: list[np.ndarray] = []
-    best_loss, best_state, since_gain = np.inf, candidates[0].detach().cpu().numpy().copy(), 0
-    done = 0
+    best_loss, best_state = np.inf, candidates[0].detach().cpu().numpy().copy()
+
+    def track(losses: torch.Tensor) -> float:
+        """Record one evaluation of the candidates' losses; returns the best of them."""
+        nonlocal best_loss, best_state
+        index = int(torch.argmin(losses))
+        value = float(losses[index].detach())
+        if value < best_loss:
+            best_loss, best_state = value, candidates[index].detach().cpu().numpy().copy()
+        if len(curve) % record_every == 0:
+            trajectory.append(candidates[index].detach().cpu().numpy().copy())
+        curve.append(value)
+        return value
+
+    if settings.mode == "fast" and settings.fast_optimizer == "lbfgs":
+        start_total = float(training_losses[best].sum())
+        lbfgs = torch.optim.LBFGS([candidates], lr=1.0, max_iter=iterations, max_eval=iterations,
+                                  tolerance_change=settings.fast_tolerance * start_total, history_size=10,
+                                  line_search_fn="strong_wolfe")
+
+        def closure() -> torch.Tensor:
+            lbfgs.zero_grad()
+            losses = model.perception_losses(candidates, target, weights)
+            track(losses)
+            total = losses.sum()
+            total.backward()
+            return total
+
+        lbfgs.step(closure)
+        return SearchResult(best_state, best_loss, curve, training_losses, len(curve), time.perf_counter() - start,
+                            settings.mode, trajectory)
+
+    optimizer = (torch.optim.SGD([candidates], lr=settings.paper_learning_rate) if settings.mode == "paper"
+                 else torch.optim.Adam([candidates], lr=settings.fast_learning_rate))
+    since_gain, done = 0, 0
     for done in range(1, iterations + 1):
         optimizer.zero_grad()
         losses = model.perception_losses(candidates, target, weights)
-        index = int(torch.argmin(losses))
-        value = float(losses[index].detach())
-        if value < best_loss * (1 - settings.fast_tolerance):
-            since_gain = 0
-        else:
-            since_gain += 1
-        if value < best_loss:
-            best_loss, best_state = value, candidates[index].detach().cpu().numpy().copy()
-        curve.append(value)
-        if (done - 1) % record_every == 0:
-            trajectory.append(candidates[index].detach().cpu().numpy().copy())
+        previous_best = best_loss
+        value = track(losses)
+        since_gain = 0 if value < previous_best * (1 - settings.fast_tolerance) else since_gain + 1
         if patience is not None and since_gain >= patience:
             break
         losses.sum().backward()
