@@ -53,9 +53,9 @@ class SearchSettings:
     fast_candidates: int = 4
     fast_optimizer: str = "lbfgs"
     fast_learning_rate: float = 0.05  # Adam's step (L-BFGS takes its own along its line search)
-    fast_max_iterations: int = 400
-    fast_patience: int = 25  # stop after this many iterations without a relative gain ...
-    fast_tolerance: float = 1e-4  # ... larger than this
+    fast_max_iterations: int = 400  # loss evaluations at most (either optimiser)
+    fast_patience: int = 25  # Adam: stop after this many iterations without a relative gain ...
+    fast_tolerance: float = 1e-4  # ... larger than this; L-BFGS: stop on a loss change below this share
     sensor_balance: str = "sum"  # how the modalities weigh in Eq. 8 (see the module's docstring)
 
     def __post_init__(self) -> None:
