@@ -27,9 +27,8 @@ os.environ.setdefault("LP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import toolsense  # noqa: E402,F401
-from toolsense.control.demonstrator import Demonstrator  # noqa: E402
+from toolsense.control.demonstrator import Demonstrator, demonstration_trial  # noqa: E402
 from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
-from toolsense.world.judge import TrialMonitor  # noqa: E402
 from toolsense.world.scene import working_end_outline  # noqa: E402
 from toolsense.world.scripted import ScoopSettings  # noqa: E402
 
@@ -43,9 +42,13 @@ def scoop_settings(text: str) -> ScoopSettings:
     return ScoopSettings(**fields)
 
 
+def kitchen_for(name: str, amount: float, scale: float) -> Kitchen:
+    return Kitchen(default_catalogue()[name], amount,
+                   world_preset("quick").replace(render=False, particle_radius_scale=scale))
+
+
 def stirred_kitchen(name: str, amount: float, seed: int, scale: float) -> Kitchen:
-    kitchen = Kitchen(default_catalogue()[name], amount,
-                      world_preset("quick").replace(render=False, particle_radius_scale=scale))
+    kitchen = kitchen_for(name, amount, scale)
     kitchen.reset(seed)
     for t in range(kitchen.config.stir_steps):
         kitchen.step(kitchen.stir_action(t))
@@ -55,17 +58,13 @@ def stirred_kitchen(name: str, amount: float, seed: int, scale: float) -> Kitche
 
 def _case(args: tuple) -> list[tuple]:
     name, amount, seeds, scoop_text, scale = args
+    kitchen = kitchen_for(name, amount, scale)
     rows = []
     for seed in seeds:
-        kitchen = stirred_kitchen(name, amount, seed, scale)
-        monitor = TrialMonitor(kitchen)
-        actions, _ = Demonstrator(np.random.default_rng(seed + 1000), scoop=scoop_settings(scoop_text)).plan(kitchen)
-        for action in actions:
-            kitchen.step(action)
-            monitor.observe()
-        record = monitor.verdict()
+        record, _ = demonstration_trial(kitchen, seed, rng=np.random.default_rng(seed + 1000),
+                                        scoop=scoop_settings(scoop_text))
         rows.append((name, amount, seed, record.picked_amount, record.success, record.failure))
-        kitchen.close()
+    kitchen.close()
     return rows
 
 

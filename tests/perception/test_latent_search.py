@@ -84,7 +84,7 @@ def test_per_modality_balance_weighs_each_modality_the_same(trained):
     assert sensor_weights(model, "sum") is None
     weights = np.array(sensor_weights(model, "per_modality"))
     indices = config.sensor_indices
-    blocks = [b for b in config.io_layout if b.name in ("image", "tactile", "force")]
+    blocks = config.sensor_blocks
     assert len(blocks) >= 2 and weights.sum() == pytest.approx(len(indices))
     shares = [weights[[indices.index(i) for i in range(b.start, b.stop)]].sum() for b in blocks]
     np.testing.assert_allclose(shares, len(indices) / len(blocks))

@@ -304,12 +304,13 @@ class Demonstrator:
 
 
 def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
-                        rng: np.random.Generator | None = None) -> tuple[StageRecord, DemoChoices | None]:
+                        rng: np.random.Generator | None = None,
+                        scoop: ScoopSettings = ScoopSettings()) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
     The fixed stirring, the gap, then the planned motion part; the natural variation draws from
-    ``rng`` (default: seeded with ``seed``). A plan out of the arm's reach is a trial in which
-    nothing was grasped, and its record says why.
+    ``rng`` (default: seeded with ``seed``), the ladle scoops with ``scoop``. A plan out of the
+    arm's reach is a trial in which nothing was grasped, and its record says why.
     """
     kitchen.reset(seed)
     for t in range(kitchen.config.stir_steps):
@@ -317,7 +318,8 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     kitchen.remove_spatula()
     monitor = TrialMonitor(kitchen)
     try:
-        actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant).plan(kitchen)
+        actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant,
+                                        scoop).plan(kitchen)
     except IKError as error:
         return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
     for action in actions:

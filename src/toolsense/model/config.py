@@ -200,11 +200,13 @@ class Modalities:
     def io_size(self, feature_size: int) -> int:
         return self.io_layout(feature_size)[-1].stop
 
+    def sensor_blocks(self, feature_size: int) -> tuple[IOBlock, ...]:
+        """The IO blocks of image features, tactile and force: what Eq. 8's loss compares."""
+        return tuple(block for block in self.io_layout(feature_size) if block.name in ("image", "tactile", "force"))
+
     def sensor_indices(self, feature_size: int) -> tuple[int, ...]:
-        """IO indices of image features, tactile and force: the dimensions of Eq. 8's loss."""
-        return tuple(i for block in self.io_layout(feature_size)
-                     if block.name in ("image", "tactile", "force")
-                     for i in range(block.start, block.stop))
+        """IO indices of the sensor blocks: the dimensions of Eq. 8's loss."""
+        return tuple(i for block in self.sensor_blocks(feature_size) for i in range(block.start, block.stop))
 
 
 EXPERIMENT_2_INPUT_SETS: tuple[Modalities, ...] = (
@@ -248,6 +250,10 @@ class ModelConfig:
     @property
     def io_size(self) -> int:
         return self.modalities.io_size(self.cae.feature_size)
+
+    @property
+    def sensor_blocks(self) -> tuple[IOBlock, ...]:
+        return self.modalities.sensor_blocks(self.cae.feature_size)
 
     @property
     def sensor_indices(self) -> tuple[int, ...]:

@@ -38,7 +38,6 @@ from ..model.trained import TrainedModel
 MODES = ("paper", "fast", "mean")
 FAST_OPTIMIZERS = ("lbfgs", "adam")
 SENSOR_BALANCES = ("sum", "per_modality")
-SENSOR_BLOCKS = ("image", "tactile", "force")
 
 
 class SearchError(ValueError):
@@ -97,7 +96,7 @@ def sensor_weights(model: TrainedModel, balance: str) -> tuple[float, ...] | Non
     """Weights of ``model.config.model.sensor_indices`` in Eq. 8 (None: 1 each, the paper's sum)."""
     if balance == "sum":
         return None
-    blocks = [block for block in model.config.model.io_layout if block.name in SENSOR_BLOCKS]
+    blocks = model.config.model.sensor_blocks
     total = sum(block.stop - block.start for block in blocks)
     by_index = {i: total / (len(blocks) * (block.stop - block.start)) for block in blocks
                 for i in range(block.start, block.stop)}
