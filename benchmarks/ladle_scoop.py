@@ -1,12 +1,13 @@
 """How much the demonstrator's ladle brings up, and why: the scoop under varied settings.
 
 Run by hand:  python benchmarks/ladle_scoop.py [--scoop '{"end": 0.04, "sweep_seconds": 4.0}']
-              [--particle-scale 0.7] [--seeds 2] [--cases "rice:300,milk:300"]
+              [--particle-scale 0.7] [--layout '{"pot_radius": 0.075}'] [--seeds 2] [--cases "rice:300,milk:300"]
               python benchmarks/ladle_scoop.py --trace rice:300:0 [--empty]
 
 The first form runs whole demonstrator trials (stirring, gap, motion part, judged) on the hardest
 grain and liquid cases, with the scoop's settings (``world.scripted.ScoopSettings``; ``dig_tilt``
-in degrees) and the parcels' size (``WorldConfig.particle_radius_scale``) overridden, and prints
+in degrees), the parcels' size (``WorldConfig.particle_radius_scale``) and the kitchen's layout
+(``KitchenLayout``, e.g. the pot's radius) overridden, and prints
 the ml on the ladle when it left the pot against the judge's 50 ml bar. The second follows one
 trial step by step through the scoop: the height of the cup's lowest point above the pot's
 bottom, how far along the sweep it is, and how many parcels lie in the cup; ``--empty`` moves
@@ -29,7 +30,7 @@ import numpy as np  # noqa: E402
 import toolsense  # noqa: E402,F401
 from toolsense.control.demonstrator import Demonstrator, demonstration_trial  # noqa: E402
 from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
-from toolsense.world.scene import working_end_outline  # noqa: E402
+from toolsense.world.scene import KitchenLayout, working_end_outline  # noqa: E402
 from toolsense.world.scripted import ScoopSettings  # noqa: E402
 
 HARDEST = "rice:300,dog food:300,milk:300,soy sauce:300,rice:600,coffee beans:600"
@@ -37,28 +38,32 @@ HARDEST = "rice:300,dog food:300,milk:300,soy sauce:300,rice:600,coffee beans:60
 
 def scoop_settings(text: str) -> ScoopSettings:
     fields = json.loads(text)
-    if "dig_tilt" in fields:
-        fields["dig_tilt"] = math.radians(fields["dig_tilt"])
+    for name in ("dig_tilt", "entry_tip"):
+        if fields.get(name) is not None:
+            fields[name] = math.radians(fields[name])
     return ScoopSettings(**fields)
 
 
-def kitchen_for(name: str, amount: float, scale: float) -> Kitchen:
+def layout_from(text: str) -> KitchenLayout:
+    return KitchenLayout(**json.loads(text))
+
+
+def kitchen_for(name: str, amount: float, scale: float, layout_text: str) -> Kitchen:
     return Kitchen(default_catalogue()[name], amount,
-                   world_preset("quick").replace(render=False, particle_radius_scale=scale))
+                   world_preset("quick").replace(render=False, particle_radius_scale=scale), layout_from(layout_text))
 
 
-def stirred_kitchen(name: str, amount: float, seed: int, scale: float) -> Kitchen:
-    kitchen = kitchen_for(name, amount, scale)
+def stirred_kitchen(name: str, amount: float, seed: int, scale: float, layout_text: str) -> Kitchen:
+    kitchen = kitchen_for(name, amount, scale, layout_text)
     kitchen.reset(seed)
-    for t in range(kitchen.config.stir_steps):
-        kitchen.step(kitchen.stir_action(t))
+    kitchen.stir()
     kitchen.remove_spatula()
     return kitchen
 
 
 def _case(args: tuple) -> list[tuple]:
-    name, amount, seeds, scoop_text, scale = args
-    kitchen = kitchen_for(name, amount, scale)
+    name, amount, seeds, scoop_text, scale, layout_text = args
+    kitchen = kitchen_for(name, amount, scale, layout_text)
     rows = []
     for seed in seeds:
         record, _ = demonstration_trial(kitchen, seed, rng=np.random.default_rng(seed + 1000),
@@ -68,8 +73,9 @@ def _case(args: tuple) -> list[tuple]:
     return rows
 
 
-def trace(name: str, amount: float, seed: int, scoop_text: str, scale: float, empty: bool) -> None:
-    kitchen = stirred_kitchen(name, amount, seed, scale)
+def trace(name: str, amount: float, seed: int, scoop_text: str, scale: float, layout_text: str,
+          empty: bool) -> None:
+    kitchen = stirred_kitchen(name, amount, seed, scale, layout_text)
     if empty:  # every parcel on the floor behind the robot, in a grid
         kitchen.set_ingredient_positions(np.array([[-0.8 + 0.05 * (i % 10), 0.8 + 0.05 * (i // 10), 0.02]
                                                    for i in range(kitchen.count)]))
@@ -91,8 +97,9 @@ def trace(name: str, amount: float, seed: int, scoop_text: str, scale: float, em
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt in degrees)")
+    parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt, entry_tip in degrees)")
     parser.add_argument("--particle-scale", type=float, default=1.0)
+    parser.add_argument("--layout", default="{}", help="KitchenLayout fields as JSON (e.g. pot_radius)")
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--cases", default=HARDEST, help="comma-separated ingredient:amount")
     parser.add_argument("--trace", default="", help="ingredient:amount:seed to follow step by step")
@@ -100,18 +107,20 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     scoop_settings(args.scoop)  # refuse a bad setting before any simulation
+    layout_from(args.layout)
     if args.trace:
         name, amount, seed = args.trace.rsplit(":", 2)
-        trace(name, float(amount), int(seed), args.scoop, args.particle_scale, args.empty)
+        trace(name, float(amount), int(seed), args.scoop, args.particle_scale, args.layout, args.empty)
         return
     cases = [(c.rsplit(":", 1)[0], float(c.rsplit(":", 1)[1])) for c in args.cases.split(",") if c]
     start = time.perf_counter()
-    jobs = [(name, amount, list(range(args.seeds)), args.scoop, args.particle_scale) for name, amount in cases]
+    jobs = [(name, amount, list(range(args.seeds)), args.scoop, args.particle_scale, args.layout)
+            for name, amount in cases]
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
         rows = [row for result in pool.map(_case, jobs) for row in result]
     for name, amount, seed, picked, success, failure in rows:
         print(f"{name:>13} {amount:>5g} seed {seed}: {picked:6.1f} ml on the ladle  {'served' if success else failure}")
-    print(f"scoop {args.scoop}, particle scale {args.particle_scale:g}: {sum(r[4] for r in rows)}/{len(rows)} served, "
+    print(f"scoop {args.scoop}, layout {args.layout}, particle scale {args.particle_scale:g}: {sum(r[4] for r in rows)}/{len(rows)} served, "
           f"median {np.median([r[3] for r in rows]):.1f} ml picked up ({time.perf_counter() - start:.0f} s)")
 
 

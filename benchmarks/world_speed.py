@@ -31,8 +31,7 @@ def episode(kitchen: Kitchen, demonstrator: Demonstrator, seed: int) -> dict[str
     start = time.perf_counter()
     kitchen.reset(seed)
     reset_s = time.perf_counter() - start
-    for t in range(kitchen.config.stir_steps):
-        kitchen.step(kitchen.stir_action(t))
+    kitchen.stir()
     kitchen.remove_spatula()
     tick = time.perf_counter()
     actions, _ = demonstrator.plan(kitchen)

@@ -167,6 +167,19 @@ def train(
                f"({final:.4g} summed, Eq. 5); model in {out}")
 
 
+FEEDBACK_RATE_OPTION = typer.Option(None, min=0.0, max=1.0, help="share of the network's own prediction in "
+                                    "its input while generating (default: the model's)")
+SENSOR_BALANCE_OPTION = typer.Option("sum", help="Eq. 8's weighting of the modalities: sum (the paper's: by "
+                                     "dimensions) | per_modality (each modality the same)")
+
+
+def _check_sensor_balance(sensor_balance: str) -> None:
+    from .perception import SENSOR_BALANCES
+
+    if sensor_balance not in SENSOR_BALANCES:
+        _fail(f"--sensor-balance: unknown {sensor_balance!r}; known: {', '.join(SENSOR_BALANCES)}")
+
+
 @app.command()
 def run(
     model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
@@ -178,6 +191,8 @@ def run(
     out: Path = typer.Option(Path("runs/trials"), help="folder for the trial JSON (and video)"),
     video: Optional[Path] = typer.Option(None, help="also write a video of the trial (mp4 or gif)"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
+    feedback_rate: Optional[float] = FEEDBACK_RATE_OPTION,
+    sensor_balance: str = SENSOR_BALANCE_OPTION,
 ) -> None:
     """One closed-loop trial: stir, search Cs(0), generate the motion online, judge the stages."""
     import json
@@ -189,11 +204,13 @@ def run(
     from .perception import SearchError, SearchSettings
     from .world import IngredientError, Kitchen, WorldConfigError, WorldUnstableError, default_catalogue, world_preset
 
+    _check_sensor_balance(sensor_balance)
     try:
         trained = load_model(model)
         chosen = default_catalogue(ingredients_file)[ingredient]
         kitchen = Kitchen(chosen, chosen.amounts[-1] if amount is None else amount, world_preset(preset))
-        loop = ClosedLoop(trained, LoopSettings(search=SearchSettings(mode=search)))
+        loop = ClosedLoop(trained, LoopSettings(search=SearchSettings(mode=search, sensor_balance=sensor_balance),
+                                                generation_feedback_rate=feedback_rate))
         record = loop.run(kitchen, seed, keep_arrays=video is not None)
     except (ModelFormatError, IngredientError, WorldConfigError, SearchError, LoopError) as error:
         _fail(str(error))
@@ -226,21 +243,17 @@ def evaluate(
     preset: str = typer.Option("quick", help="world preset"),
     workers: int = typer.Option(2, min=1, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
-    feedback_rate: Optional[float] = typer.Option(None, min=0.0, max=1.0, help="share of the network's own "
-                                                  "prediction in its input while generating (default: the model's)"),
-    sensor_balance: str = typer.Option("sum", help="Eq. 8's weighting of the modalities: sum (the paper's: "
-                                       "by dimensions) | per_modality (each modality the same)"),
+    feedback_rate: Optional[float] = FEEDBACK_RATE_OPTION,
+    sensor_balance: str = SENSOR_BALANCE_OPTION,
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from rich.progress import Progress
 
     from .experiments.evaluate import CONDITIONS, EvaluateSettings, default_trials, evaluate as run_evaluate
     from .model import ModelFormatError, load_model
-    from .perception import SENSOR_BALANCES
     from .world import IngredientError, WorldConfigError, world_preset
 
-    if sensor_balance not in SENSOR_BALANCES:
-        _fail(f"--sensor-balance: unknown {sensor_balance!r}; known: {', '.join(SENSOR_BALANCES)}")
+    _check_sensor_balance(sensor_balance)
     chosen = tuple(c.strip() for c in conditions.split(",") if c.strip())
     unknown = [c for c in chosen if c not in CONDITIONS]
     if unknown or not chosen:

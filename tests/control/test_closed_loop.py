@@ -63,14 +63,19 @@ def test_run_command_prints_choices_and_writes_the_trial(setup, tmp_path):
     save_model(model, tmp_path / "model")
     result = CliRunner().invoke(app, ["run", "--model", str(tmp_path / "model"), "--ingredient", "milk",
                                       "--seed", "1", "--preset", "tiny", "--out", str(tmp_path / "trials"),
-                                      "--video", str(tmp_path / "trial.gif")])
+                                      "--video", str(tmp_path / "trial.gif"), "--sensor-balance", "per_modality",
+                                      "--feedback-rate", "0.9"])
     assert result.exit_code == 0, result.output
     assert "stages: tool_selection" in result.output and "Cs(0) = [" in result.output
     record = json.loads((tmp_path / "trials" / "milk_600_seed1.json").read_text())
     assert record["ingredient"] == "milk" and len(record["slow_state"]) == model.config.model.mtrnn.slow_size
+    assert record["sensor_balance"] == "per_modality" and record["generation_feedback_rate"] == 0.9
     assert (tmp_path / "trial.gif").stat().st_size > 1000
     missing = CliRunner().invoke(app, ["run", "--model", str(tmp_path / "nope"), "--ingredient", "milk"])
     assert missing.exit_code == 2 and "nope" in missing.output and "Traceback" not in missing.output
+    odd = CliRunner().invoke(app, ["run", "--model", str(tmp_path / "model"), "--ingredient", "milk",
+                                   "--sensor-balance", "loudest"])
+    assert odd.exit_code == 2 and "--sensor-balance" in odd.output and "Traceback" not in odd.output
 
 
 def test_the_gripper_latches_closed_until_the_prediction_clearly_opens(setup, monkeypatch):

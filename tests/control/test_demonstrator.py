@@ -25,8 +25,7 @@ def world():
 
 def _after_gap(kitchen: Kitchen, seed: int) -> None:
     kitchen.reset(seed)
-    for t in range(kitchen.config.stir_steps):
-        kitchen.step(kitchen.stir_action(t))
+    kitchen.stir()
     kitchen.remove_spatula()
 
 

@@ -45,3 +45,20 @@ def test_unknown_reset_option_and_ingredient_are_refused(env):
         env.reset(seed=0, options={"colour": "red"})
     with pytest.raises(ValueError, match="unknown ingredient 'caviar'"):
         env.reset(seed=0, options={"ingredient": "caviar"})
+
+
+def test_random_actions_move_the_arm_no_faster_than_its_servos(env):
+    """Seeded random actions from the action space (targets anywhere in the joint ranges, every
+    step) flung the arm and what it held past 10 m/s before the joints' speed limit; now each
+    step's commanded change stays within ``max_joint_speed`` and the world stays stable."""
+    unwrapped = env.unwrapped
+    reach = unwrapped.config.max_joint_speed / unwrapped.config.control_hz
+    for seed in (0, 2):  # two that broke the simulation within 25 steps without the limit
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        before = unwrapped.kitchen.command
+        for _ in range(30):
+            env.step(env.action_space.sample())
+            after = unwrapped.kitchen.command
+            assert np.abs(after[:6] - before[:6]).max() <= reach + 1e-9
+            before = after

@@ -10,8 +10,7 @@ from toolsense.world import Kitchen
 
 def _stir_then(kitchen: Kitchen, look: bool) -> tuple[np.ndarray, np.ndarray | None]:
     kitchen.reset(4)
-    for t in range(5):
-        kitchen.step(kitchen.stir_action(t))
+    kitchen.stir(5)
     seen = None
     if look:
         before, qpos = kitchen.ingredient_positions(), kitchen.data.qpos.copy()

@@ -177,7 +177,9 @@ def test_a_ladle_scoop_cannot_lift_a_block_larger_than_its_cup(catalogue, tiny):
     kitchen.remove_spatula()
     lay = kitchen.layout
     ik = ArmIK(lay)
-    segments = pick_from_rack(lay, "ladle", 35.0) + ladle_scoop(lay, 35.0, lay.pot_center[0], LEVEL_TILT["ladle"])
+    # 4 mm toward the robot from the centre line: the arm reaches the far wall's end of the sweep from there
+    x = lay.pot_center[0] - 0.004
+    segments = pick_from_rack(lay, "ladle", 35.0) + ladle_scoop(lay, 35.0, x, LEVEL_TILT["ladle"])
     turned = segments[-1].pose
     segments.append(Segment(1.8, Pose(turned.position + np.array([0.0, 0.0, 0.12]), turned.rotation), 0.0, 35.0))
     held, highest = 0, 0.0

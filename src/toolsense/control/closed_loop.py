@@ -158,11 +158,8 @@ class ClosedLoop:
         config = kitchen.config
         kitchen.reset(seed)
         self._closed = False
-        stirring: list[Observation] = []
         stirring_commands: list[np.ndarray] = []
-        for t in range(config.stir_steps):
-            stirring.append(kitchen.step(kitchen.stir_action(t)))
-            stirring_commands.append(kitchen.command)
+        stirring = kitchen.stir(on_step=lambda _: stirring_commands.append(kitchen.command))
         observed = self.io_rows(stirring, stirring_commands)
         result = search_latent(self.model, observed, self.settings.search)
         mtrnn = self.model.mtrnn

@@ -239,7 +239,8 @@ class Demonstrator:
         out: list[Segment] = []
         if tool == "ladle":
             scoop = dataclasses.replace(self.scoop, dig_tilt=dig, start=c.approach_y - lay.pot_center[1],
-                                        end=c.end_y - lay.pot_center[1], press=c.lip_press_mm / 1000.0)
+                                        end=c.end_y - lay.pot_center[1], press=c.lip_press_mm / 1000.0,
+                                        entry_tip=0.0 if c.variant == "wrong_tilt" else self.scoop.entry_tip)
             out += ladle_scoop(lay, g, c.approach_x, level, scoop, speed=s)
             # rise straight up, but with the level cup's rim clear of the far wall
             end_x, end_y = c.approach_x, min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
@@ -313,8 +314,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     arm's reach is a trial in which nothing was grasped, and its record says why.
     """
     kitchen.reset(seed)
-    for t in range(kitchen.config.stir_steps):
-        kitchen.step(kitchen.stir_action(t))
+    kitchen.stir()
     kitchen.remove_spatula()
     monitor = TrialMonitor(kitchen)
     try:

@@ -37,8 +37,7 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
         commands.append(kitchen.command)
         qpos.append(kitchen.data.qpos.astype(np.float32))
 
-    for t in range(config.stir_steps):
-        keep(kitchen.step(kitchen.stir_action(t)))
+    kitchen.stir(on_step=keep)
     kitchen.remove_spatula()
     state_motion = kitchen.full_state()
     command_motion = kitchen.command

@@ -24,14 +24,9 @@ class StirRecord:
 
 def record_stirring(kitchen: Kitchen, seed: int, steps: int | None = None) -> StirRecord:
     """Reset with ``seed``, stir for ``steps`` (default: the config's stir_steps), keep every sample."""
-    steps = kitchen.config.stir_steps if steps is None else steps
     kitchen.reset(seed)
     before = kitchen.ground_truth().location_counts["pot"]
-    rows: dict[str, list[np.ndarray]] = {key: [] for key in MODALITIES}
-    for t in range(steps):
-        observation = kitchen.step(kitchen.stir_action(t)).as_dict()
-        for key in MODALITIES:
-            rows[key].append(observation[key])
+    observations = [observation.as_dict() for observation in kitchen.stir(steps)]
     after = kitchen.ground_truth().location_counts["pot"]
     return StirRecord(kitchen.ingredient.name, kitchen.amount, seed,
-                      {key: np.stack(value) for key, value in rows.items()}, before, after)
+                      {key: np.stack([row[key] for row in observations]) for key in MODALITIES}, before, after)

@@ -22,7 +22,7 @@ from ..messages import finite_number, shown
 MAX_IMAGE_SIDE = 4096
 """Largest camera image side (pixels) the offscreen renderer is asked for."""
 _POSITIVE_NUMBERS = ("timestep", "solver_tolerance", "impratio", "control_hz", "sensor_hz",
-                     "particle_radius_scale", "max_grip_force", "max_body_speed")
+                     "particle_radius_scale", "max_grip_force", "max_body_speed", "max_joint_speed")
 _POSITIVE_INTEGERS = ("solver_iterations", "image_width", "image_height", "stir_steps", "motion_steps")
 
 
@@ -67,6 +67,10 @@ class WorldConfig:
     max_grip_force: float = 40.0
     # Speed above which a body counts as exploding (m/s); a real kitchen never gets near it.
     max_body_speed: float = 8.0
+    # The arm's joint targets move at most this fast (rad/s), as an arm's servos limit it: a target
+    # across the joint range in one 100 ms step (a random action) would otherwise fling the arm, and
+    # what it holds, at 10-20 m/s. The 96 recorded demonstrations reach 3.8 rad/s at most: it never binds there.
+    max_joint_speed: float = 5.0
 
     def __post_init__(self) -> None:
         """Refuse a setting the simulator cannot run with, naming the field."""

@@ -13,7 +13,7 @@ import math
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Iterator
+from typing import Callable, Iterator
 
 import mujoco
 import numpy as np
@@ -238,6 +238,18 @@ class Kitchen:
         """Action for step ``t`` (0-based) of the fixed stirring motion."""
         return np.concatenate([self.stir_targets[t + 1], [0.0, self.spatula_grip]])
 
+    def stir(self, steps: int | None = None,
+             on_step: Callable[[Observation], None] | None = None) -> list[Observation]:
+        """The active perception part's motion after ``reset``: the fixed stirring for ``steps``
+        (default: the config's ``stir_steps``); every step's observation, also handed to ``on_step``
+        as it comes. The spatula stays in hand: ``remove_spatula`` is the gap that follows."""
+        observations = []
+        for t in range(self.config.stir_steps if steps is None else steps):
+            observations.append(self.step(self.stir_action(t)))
+            if on_step is not None:
+                on_step(observations[-1])
+        return observations
+
     def remove_spatula(self) -> None:
         """The gap between the two parts (not recorded): open the hand, take the spatula away."""
         command = self._command.copy()
@@ -259,8 +271,11 @@ class Kitchen:
         return self.observe(samples, render=self.config.render)
 
     def _move_to(self, action: np.ndarray) -> np.ndarray:
-        """Ramp from the last command to ``action`` (clipped) over one control step; the sensor samples."""
+        """Ramp from the last command to ``action`` (clipped to the ranges and to the joints' top
+        speed) over one control step; the sensor samples."""
         target = self.clip_action(action)
+        reach = self.config.max_joint_speed / self.config.control_hz
+        target[:6] = self._command[:6] + np.clip(target[:6] - self._command[:6], -reach, reach)
         samples = self._advance_sampled(self._command, target)
         self._command = target
         return samples

@@ -105,11 +105,14 @@ class ScoopSettings:
     """
 
     dig_tilt: float = math.radians(-42.0)  # tool tilt while sweeping: the opening faces forward, 22 deg down
+    # Coming down tipped further forward puts the lip, not the cup's belly, onto a bed one parcel
+    # deep; the cup turns back to ``dig_tilt`` as it sweeps (benchmarks/ladle_scoop.py measures it).
+    entry_tip: float = math.radians(-10.0)
     press: float = 0.004  # the lip's target below the pot bottom: the arm's stiffness keeps it on the bottom
     start: float = -0.04  # cup centre at the start of the sweep
-    end: float = 0.028  # ... and at its end
+    end: float = 0.04  # ... and at its end: near the far wall, which stops what the cup pushes ahead
     rise: float = 0.03  # the lip rises this much while the cup turns up ...
-    advance: float = 0.018  # ... and moves this much further forward
+    advance: float = 0.01  # ... and moves this much further forward
     turn_steps: int = 6
     turn_seconds: float = 2.4
     sweep_seconds: float = 3.0
@@ -126,7 +129,8 @@ def ladle_scoop(layout: KitchenLayout, grip: float, x: float, level_tilt: float,
     def at(duration: float, y: float, z_lowest: float, tilt: float) -> Segment:
         return Segment(duration * speed, pose_with_lowest_at("ladle", x, py + y, z_lowest, tilt), 0.0, grip)
 
-    out = [at(2.0, s.start, rim + 0.03, s.dig_tilt), at(1.5, s.start, bottom, s.dig_tilt),
+    entry = s.dig_tilt + s.entry_tip
+    out = [at(2.0, s.start, rim + 0.03, entry), at(1.5, s.start, bottom, entry),
            at(s.sweep_seconds, s.end, bottom, s.dig_tilt)]
     for j in range(1, s.turn_steps + 1):
         f = j / s.turn_steps
