@@ -368,7 +368,9 @@ def experiment_ablation(
 
 @dataset_app.command("info")
 def dataset_info(folder: Path) -> None:
-    """Summarise a dataset: episodes per ingredient and amount, steps, image size, attempts."""
+    """Summarise a dataset: episodes per ingredient and amount, steps, attempts, the arm's top speed."""
+    import numpy as np
+
     from .data.episodes import DatasetError, list_episodes, read_episode
 
     try:
@@ -380,6 +382,7 @@ def dataset_info(folder: Path) -> None:
     rows: dict[tuple[str, float], list] = {}
     bad = []
     size = 0
+    fastest = 0.0  # rad/s: the quickest change of an arm joint target between two steps
     for path in paths:
         size += path.stat().st_size
         try:
@@ -388,12 +391,16 @@ def dataset_info(folder: Path) -> None:
             bad.append(str(error))
             continue
         rows.setdefault((episode.meta.ingredient, episode.meta.amount), []).append(episode.meta)
+        control_hz = float(episode.meta.world_config.get("control_hz", 10.0))
+        if episode.steps > 1:
+            fastest = max(fastest, float(np.abs(np.diff(episode.command[:, :6], axis=0)).max()) * control_hz)
     typer.echo(f"{folder}: {len(paths)} episode files, {size / 1e6:.1f} MB")
     for (ingredient, amount), metas in sorted(rows.items()):
         attempts = sum(m.attempts for m in metas)
         typer.echo(f"  {ingredient:14s} {amount:6g} {metas[0].unit:6s} x{len(metas)}  steps {metas[0].steps} "
                    f"({metas[0].stir_steps}+{metas[0].motion_steps})  trials {attempts}  "
                    f"success {sum(m.success for m in metas)}/{len(metas)}")
+    typer.echo(f"  fastest arm joint target: {fastest:.2f} rad/s")
     for message in bad:
         typer.secho(f"  invalid: {message}", fg=typer.colors.RED)
     if bad:

@@ -119,6 +119,9 @@ def test_dataset_cli_info_and_video(recorded, tmp_path):
     info = runner.invoke(app, ["dataset", "info", str(tmp_path)])
     assert info.exit_code == 1  # one invalid file is reported, not hidden
     assert "rice" in info.output and "x1" in info.output and "invalid:" in info.output and "broken.h5" in info.output
+    hz = episode.meta.world_config["control_hz"]
+    fastest = float(np.abs(np.diff(episode.command[:, :6], axis=0)).max()) * hz
+    assert f"fastest arm joint target: {fastest:.2f} rad/s" in info.output
     video = runner.invoke(app, ["dataset", "video", str(tmp_path), "rice_300_rep1", "--out", str(tmp_path / "v.gif")])
     assert video.exit_code == 0, video.output
     assert (tmp_path / "v.gif").stat().st_size > 1000

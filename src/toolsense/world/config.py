@@ -69,7 +69,8 @@ class WorldConfig:
     max_body_speed: float = 8.0
     # The arm's joint targets move at most this fast (rad/s), as an arm's servos limit it: a target
     # across the joint range in one 100 ms step (a random action) would otherwise fling the arm, and
-    # what it holds, at 10-20 m/s. The 96 recorded demonstrations reach 3.8 rad/s at most: it never binds there.
+    # what it holds, at 10-20 m/s. Recorded demonstrations reach 3.77 rad/s at most (``toolsense
+    # dataset info`` prints it), so it never binds there.
     max_joint_speed: float = 5.0
 
     def __post_init__(self) -> None:
