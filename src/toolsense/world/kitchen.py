@@ -275,7 +275,10 @@ class Kitchen:
         speed) over one control step; the sensor samples."""
         target = self.clip_action(action)
         reach = self.config.max_joint_speed / self.config.control_hz
-        target[:6] = self._command[:6] + np.clip(target[:6] - self._command[:6], -reach, reach)
+        change = target[:6] - self._command[:6]
+        # only the joints over the limit are touched: a target within it is sent bit for bit (a
+        # rounding change in the arm's path already changes where grains end up)
+        target[:6] = np.where(np.abs(change) > reach, self._command[:6] + np.sign(change) * reach, target[:6])
         samples = self._advance_sampled(self._command, target)
         self._command = target
         return samples
