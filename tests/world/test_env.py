@@ -20,6 +20,7 @@ def env():
 
 @pytest.mark.filterwarnings("ignore:.*symmetric and normalized space")  # physical units, by design
 def test_check_env_passes(env):
+    env.unwrapped.action_space.seed(0)  # the checker steps with sampled actions: the same ones every run
     check_env(env.unwrapped, skip_render_check=False)
 
 
