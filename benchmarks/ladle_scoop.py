@@ -64,10 +64,10 @@ def stirred_kitchen(name: str, amount: float, seed: int, scale: float, layout_te
 def _case(args: tuple) -> list[tuple]:
     name, amount, seeds, scoop_text, scale, layout_text = args
     kitchen = kitchen_for(name, amount, scale, layout_text)
+    scoop = scoop_settings(scoop_text)
     rows = []
     for seed in seeds:
-        record, _ = demonstration_trial(kitchen, seed, rng=np.random.default_rng(seed + 1000),
-                                        scoop=scoop_settings(scoop_text))
+        record, _ = demonstration_trial(kitchen, seed, rng=np.random.default_rng(seed + 1000), scoop=scoop)
         rows.append((name, amount, seed, record.picked_amount, record.success, record.failure))
     kitchen.close()
     return rows

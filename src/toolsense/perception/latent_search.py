@@ -163,21 +163,20 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
             return total
 
         lbfgs.step(closure)
-        return SearchResult(best_state, best_loss, curve, training_losses, len(curve), time.perf_counter() - start,
-                            settings.mode, trajectory)
-
-    optimizer = (torch.optim.SGD([candidates], lr=settings.paper_learning_rate) if settings.mode == "paper"
-                 else torch.optim.Adam([candidates], lr=settings.fast_learning_rate))
-    since_gain, done = 0, 0
-    for done in range(1, iterations + 1):
-        optimizer.zero_grad()
-        losses = model.perception_losses(candidates, target, weights)
-        previous_best = best_loss
-        value = track(losses)
-        since_gain = 0 if value < previous_best * (1 - settings.fast_tolerance) else since_gain + 1
-        if patience is not None and since_gain >= patience:
-            break
-        losses.sum().backward()
-        optimizer.step()
-    return SearchResult(best_state, best_loss, curve, training_losses, done, time.perf_counter() - start,
+    else:
+        optimizer = (torch.optim.SGD([candidates], lr=settings.paper_learning_rate) if settings.mode == "paper"
+                     else torch.optim.Adam([candidates], lr=settings.fast_learning_rate))
+        since_gain = 0
+        for _ in range(iterations):
+            optimizer.zero_grad()
+            losses = model.perception_losses(candidates, target, weights)
+            previous_best = best_loss
+            value = track(losses)
+            since_gain = 0 if value < previous_best * (1 - settings.fast_tolerance) else since_gain + 1
+            if patience is not None and since_gain >= patience:
+                break
+            losses.sum().backward()
+            optimizer.step()
+    # one loss evaluation per entry of the curve, whichever optimiser made them
+    return SearchResult(best_state, best_loss, curve, training_losses, len(curve), time.perf_counter() - start,
                         settings.mode, trajectory)
