@@ -8,7 +8,7 @@ import json
 import pytest
 
 from toolsense.model.config import (EXPERIMENT_2_INPUT_SETS, PRESET_NAMES, CAEConfig,
-                                    ConfigError, Modalities, MTRNNConfig, RunConfig, TrainConfig,
+                                    ConfigError, LATER_FIELDS, Modalities, MTRNNConfig, RunConfig, TrainConfig,
                                     preset)
 
 
@@ -106,6 +106,14 @@ def test_json_with_unknown_missing_or_mistyped_fields_is_refused() -> None:
             RunConfig.from_dict(bad)
     with pytest.raises(ConfigError, match="JSON"):
         RunConfig.from_json("{not json")
+
+
+def test_a_file_written_before_the_later_fields_takes_their_defaults() -> None:
+    document = preset("quick").to_dict()
+    for name in LATER_FIELDS:
+        del document["train"][name]
+    train = RunConfig.from_dict(document).train
+    assert train.mtrnn_final_learning_rate is None and train.mtrnn_motor_weight == 1.0
 
 
 def test_with_modalities_changes_only_the_modalities() -> None:

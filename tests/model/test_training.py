@@ -11,8 +11,8 @@ import torch
 from toolsense.model.checkpoint import load_model
 from toolsense.model.config import Modalities, preset
 from toolsense.model.sequences import SequenceFormatError
-from toolsense.model.training import (ProgressEvent, TrainingStateError, rich_progress,
-                                      train_model)
+from toolsense.model.training import (ProgressEvent, TrainingStateError, annealed_learning_rate,
+                                      motor_loss_weights, rich_progress, train_model)
 
 
 class _Interrupt(Exception):
@@ -82,8 +82,9 @@ def test_a_finished_model_is_returned_without_training_again(tiny_trained) -> No
 
 def test_interrupted_training_resumes_to_the_same_model(tmp_path, make_sequences) -> None:
     base = preset("tiny")
-    config = dataclasses.replace(base, train=dataclasses.replace(
-        base.train, mtrnn_epochs=60, checkpoint_every_s=0.0))
+    config = dataclasses.replace(base, train=dataclasses.replace(  # with every MTRNN training setting in play
+        base.train, mtrnn_epochs=60, checkpoint_every_s=0.0, mtrnn_final_learning_rate=1e-4,
+        mtrnn_motor_weight=3.0))
     sequences = make_sequences(config.model.cae, per_family=2, length=24)
     reference = train_model(sequences, config, tmp_path / "uninterrupted")
 
@@ -112,6 +113,37 @@ def test_interrupted_training_resumes_to_the_same_model(tmp_path, make_sequences
     (out / "model.json").unlink()
     with pytest.raises(TrainingStateError, match="cae.safetensors: field 'config'"):
         train_model(sequences, changed, out)
+
+
+def test_the_learning_rate_anneals_from_the_first_epoch_to_the_last() -> None:
+    train = dataclasses.replace(preset("tiny").train, mtrnn_learning_rate=1e-2, mtrnn_epochs=101,
+                                mtrnn_final_learning_rate=1e-4)
+    rates = [annealed_learning_rate(train, epoch) for epoch in range(101)]
+    assert rates[0] == pytest.approx(1e-2) and rates[-1] == pytest.approx(1e-4)
+    assert rates[50] == pytest.approx(0.5 * (1e-2 + 1e-4))
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+    constant = dataclasses.replace(train, mtrnn_final_learning_rate=None)
+    assert {annealed_learning_rate(constant, epoch) for epoch in range(101)} == {1e-2}
+
+
+def test_weighting_the_motor_error_makes_the_motor_prediction_closer(tmp_path, make_sequences) -> None:
+    base = preset("tiny")
+    sequences = make_sequences(base.model.cae, per_family=2, length=24)
+    weights = motor_loss_weights(base.model, 10.0)
+    motor = [i for block in base.model.io_layout if block.name in ("motor", "grip")
+             for i in range(block.start, block.stop)]
+    assert torch.equal(weights[motor], torch.full((len(motor),), 10.0))
+    assert int((weights == 1.0).sum()) == base.model.io_size - len(motor)
+
+    def motor_error(motor_weight: float) -> float:
+        config = dataclasses.replace(base, train=dataclasses.replace(base.train, mtrnn_motor_weight=motor_weight))
+        model = train_model(sequences, config, tmp_path / f"weight_{motor_weight}")
+        targets = torch.as_tensor(np.stack([model.io_matrix(s) for s in sequences]))
+        predictions = model.rollout(model.initial_slow_states(), targets, 1.0).predictions
+        steps = min(predictions.shape[1], targets.shape[1] - 1)
+        return float(((predictions[:, :steps] - targets[:, 1:steps + 1])[..., motor] ** 2).mean())
+
+    assert motor_error(10.0) < motor_error(1.0)
 
 
 def test_an_input_set_without_images_trains_no_cae(tmp_path, make_sequences) -> None:

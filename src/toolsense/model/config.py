@@ -271,6 +271,11 @@ class TrainConfig:
     at that many times the number of data values B (L-1) io, so the cap does not depend on the
     data's size; 0 turns it off. Clipping stops the loss spikes that Adam otherwise produces on
     433-step BPTT; the paper's plain gradient descent has none.
+    ``mtrnn_final_learning_rate`` anneals the MTRNN's learning rate along a half cosine from
+    ``mtrnn_learning_rate`` at the first epoch to this value at the last (None: constant, as
+    published). ``mtrnn_motor_weight`` scales the squared error of the motor and grip dimensions
+    in Eq. 5 (1: every dimension alike, as published): the noisy contact sensors otherwise take
+    most of the loss, while the commands are what the robot executes.
     ``device`` "auto" picks CUDA when present. ``checkpoint_every_s`` is the wall time between
     resumable checkpoints (0: after every epoch); resuming reproduces an uninterrupted run exactly.
     """
@@ -287,6 +292,8 @@ class TrainConfig:
     mtrnn_learning_rate: float = 1e-3
     mtrnn_gradient_clip: float = 0.0
     mtrnn_epochs: int = 1000
+    mtrnn_final_learning_rate: float | None = None
+    mtrnn_motor_weight: float = 1.0
     checkpoint_every_s: float = 30.0
 
     def __post_init__(self) -> None:
@@ -303,6 +310,10 @@ class TrainConfig:
             _number(f"train.{name}", getattr(self, name), 0.0, low_open=True)
         _number("train.cae_momentum", self.cae_momentum, 0.0, 1.0)
         _number("train.mtrnn_gradient_clip", self.mtrnn_gradient_clip, 0.0)
+        if self.mtrnn_final_learning_rate is not None:
+            _number("train.mtrnn_final_learning_rate", self.mtrnn_final_learning_rate, 0.0,
+                    self.mtrnn_learning_rate)
+        _number("train.mtrnn_motor_weight", self.mtrnn_motor_weight, 0.0, low_open=True)
         for name in ("cae_epochs", "cae_batch_size", "cae_frame_stride", "mtrnn_epochs"):
             _positive_int(f"train.{name}", getattr(self, name))
         _number("train.checkpoint_every_s", self.checkpoint_every_s, 0.0)
@@ -345,6 +356,10 @@ def config_to_dict(config: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(config)))
 
 
+# Fields added after models were first saved; their defaults reproduce the earlier behaviour.
+LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight"})
+
+
 def config_from_dict(cls: type, data: Any, path: str = "") -> Any:
     """Build ``cls`` from a dict, refusing unknown or missing keys and wrong types by field name."""
     label = path or "config"
@@ -359,6 +374,8 @@ def config_from_dict(cls: type, data: Any, path: str = "") -> Any:
     values: dict[str, Any] = {}
     for name in names:
         key = f"{path + '.' if path else ''}{name}"
+        if name not in data and name in LATER_FIELDS:
+            continue  # a file written before the field existed: its default is how it was made
         if name not in data:
             raise ConfigError(f"config field '{key}': is missing")
         values[name] = _convert(hints[name], data[name], key)
@@ -399,6 +416,10 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
       closed loop on the demonstrations' own worlds (the training seeds, not a study's), the
       quick model served 4 of 24 trials at 0.8, 7 at 0.95 and 9 at 1.0; the network answers live
       data it was trained to see only 10 % of (0.9 in training) poorly, and 0.95 keeps it online.
+      The learning rate anneals to 1e-5 and the motor and grip errors weigh 5 times: continuing
+      the earlier quick model (constant 1e-3, weight 1) for 1,000 epochs at 1e-4 took its mean
+      one-step joint error over the motion parts from 0.0245 to 0.0214 rad, with weight 10 to
+      0.0191 rad; scripted plans with errors of 0.01 rad served 10 of 18 block trials, 0 rad 15.
     - ``tiny``: tiny images and networks so that the tests train a model in seconds.
     """
     chosen = modalities or Modalities()
@@ -416,8 +437,8 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
             train=TrainConfig(cae_optimizer="adam", cae_learning_rate=1e-3, cae_epochs=40,
                               cae_batch_size=32, cae_frame_stride=10, mtrnn_optimizer="adam",
                               mtrnn_learning_rate=1e-3, mtrnn_gradient_clip=0.01,
-                              mtrnn_epochs=20_000,
-                              checkpoint_every_s=30.0))
+                              mtrnn_epochs=20_000, mtrnn_final_learning_rate=1e-5,
+                              mtrnn_motor_weight=5.0, checkpoint_every_s=30.0))
     elif name == "tiny":
         run = RunConfig(
             model=ModelConfig(cae=CAEConfig(image_height=12, image_width=16, channels=(4, 8),

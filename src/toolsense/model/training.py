@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ from torch import Tensor
 from toolsense.model.cae import CAE, encode_frames, images_to_tensor, reconstruction_loss
 from toolsense.model.checkpoint import (MODEL_JSON, ModelFormatError, atomic_save_tensors,
                                         load_model, read_tensors, save_model)
-from toolsense.model.config import RunConfig
+from toolsense.model.config import ModelConfig, RunConfig, TrainConfig
 from toolsense.model.mtrnn import MTRNN
 from toolsense.model.normalize import IONormalizer
 from toolsense.model.sequences import SequenceArrays, SequenceFormatError
@@ -275,6 +276,24 @@ def _encode_sequences(cae: CAE, sequences: Sequence[SequenceArrays],
     return features
 
 
+def annealed_learning_rate(train: TrainConfig, epoch: int) -> float:
+    """The MTRNN's learning rate at ``epoch`` (0-based): constant, or a half cosine to the final rate."""
+    if train.mtrnn_final_learning_rate is None or train.mtrnn_epochs == 1:
+        return train.mtrnn_learning_rate
+    progress = epoch / (train.mtrnn_epochs - 1)
+    final = train.mtrnn_final_learning_rate
+    return final + 0.5 * (train.mtrnn_learning_rate - final) * (1.0 + math.cos(math.pi * progress))
+
+
+def motor_loss_weights(config: ModelConfig, motor_weight: float) -> Tensor:
+    """Per-IO-dimension weights of Eq. 5's squared error: ``motor_weight`` on motor and grip, 1 elsewhere."""
+    weights = torch.ones(config.io_size)
+    for block in config.io_layout:
+        if block.name in ("motor", "grip"):
+            weights[block.start:block.stop] = motor_weight
+    return weights
+
+
 def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state_path: Path,
                  fingerprint: str, report: ProgressCallback) -> tuple[MTRNN, Tensor, _Curve]:
     """Eq. 5 over all whole sequences at once, one update of weights and Cs(0) per epoch."""
@@ -293,9 +312,12 @@ def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state
             mtrnn.bias.copy_(saved["mtrnn.bias"])
             slow_table.copy_(saved["latent.initial_slow_states"])
     values_per_epoch = targets.shape[0] * (targets.shape[1] - 1) * targets.shape[2]
+    io_weights = motor_loss_weights(config.model, train.mtrnn_motor_weight).to(device)
     for epoch in range(start, train.mtrnn_epochs):
+        for group in optimizer.param_groups:  # a function of the epoch alone, so a resumed run matches
+            group["lr"] = annealed_learning_rate(train, epoch)
         optimizer.zero_grad(set_to_none=True)
-        loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train).sum()
+        loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train, io_weights).sum()
         loss.backward()
         if train.mtrnn_gradient_clip > 0:
             torch.nn.utils.clip_grad_norm_([mtrnn.weight, mtrnn.bias, slow_table],
