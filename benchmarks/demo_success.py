@@ -1,13 +1,16 @@
 """Success of the scripted demonstrator and its wrong variants over the ingredient catalogue.
 
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
-              [--ingredients rice,milk] [--preset quick] [--workers 2]
+              [--ingredients rice,milk] [--preset quick] [--workers 2] [--joint-error 0.01]
 
 Every trial: reset with the seed, the fixed stirring, the gap, then the demonstrator's motion
 part, watched by the four-stage judge (``toolsense.world.judge``: right tool first, lifted off the
 rack and held to the end, more than 50 ml or at least 1 block on the tool when it leaves the pot
 and in the bowl at the end, at most 30 ml / 0 blocks spilled). Prints each trial's figures and
-the first stage that failed, then success per ingredient and variant.
+the first stage that failed, then success per ingredient and variant. ``--joint-error RAD`` adds
+a smooth error of about that size (RMS) to each arm joint of the executed plan, two sinusoids of
+3-9 s periods with seeded phases, the kind of slow drift a learned policy's commands show
+(``benchmarks/rollout_precision.py`` measures a model's): how precise a policy must be.
 Trials run in at most 2 processes (the machine is shared).
 """
 
@@ -27,24 +30,38 @@ from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E4
 from toolsense.world.ingredients import Kind  # noqa: E402
 
 
-def run_trial(kitchen: Kitchen, seed: int, variant: str) -> dict:
+def smooth_joint_error(size: float, seed: int):
+    """A function adding a slow, seeded error of RMS about ``size`` rad to each arm joint of a plan."""
+    def perturb(actions: np.ndarray) -> np.ndarray:
+        rng = np.random.default_rng(seed + 77)
+        t = np.arange(len(actions))[:, None]
+        phase, period = rng.uniform(0.0, 2 * np.pi, (2, 6)), rng.uniform(30.0, 90.0, (2, 6))  # steps at 10 Hz
+        waves = np.sin(2 * np.pi * t / period[0] + phase[0]) + np.sin(2 * np.pi * t / period[1] + phase[1])
+        out = actions.copy()
+        out[:, :6] += size * waves  # each sinusoid has RMS 1/sqrt(2): the sum about 1
+        return out
+    return perturb
+
+
+def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0) -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import demonstration_trial
 
-    record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000))
+    perturb = smooth_joint_error(joint_error, seed) if joint_error > 0 else None
+    record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000), perturb=perturb)
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
             "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
             "failure": record.failure}
 
 
 def _job(args: tuple) -> list[dict]:
-    name, amount, seeds, variants, preset = args
+    name, amount, seeds, variants, preset, joint_error = args
     kitchen = Kitchen(default_catalogue()[name], amount, world_preset(preset).replace(render=False))
     out = []
     for variant in variants:
         for seed in seeds:
             try:
-                row = run_trial(kitchen, seed, variant)
+                row = run_trial(kitchen, seed, variant, joint_error)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
@@ -61,6 +78,7 @@ def main() -> None:
     parser.add_argument("--amounts", default="", help="comma-separated amounts (default: 300,600 ml and 1,2 blocks)")
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--joint-error", type=float, default=0.0, help="rad: a smooth error on every arm joint")
     args = parser.parse_args()
     catalogue = default_catalogue()
     names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
@@ -71,7 +89,7 @@ def main() -> None:
         default = (1.0, 2.0) if ingredient.kind is Kind.BLOCK else (300.0, 600.0)
         amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
-            jobs.append((name, amount, list(range(args.seeds)), variants, args.preset))
+            jobs.append((name, amount, list(range(args.seeds)), variants, args.preset, args.joint_error))
     start = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:

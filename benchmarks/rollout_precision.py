@@ -6,8 +6,8 @@ For each training sequence: the MTRNN is rolled out from that sequence's learned
 recorded observations, mixed with the network's own predictions at the feedback rate (the
 generation rate by default, as in the closed loop), and the predicted joint angles of the motion
 part are turned into grip-point positions (forward kinematics) and compared with the recorded
-ones. Prints median and maximum distance and the mean grip-strength error per sequence, and the
-median over all. Taking a tool off its rack fork needs a few millimetres; a ladle's sweep through
+ones. Prints median and maximum distance, the mean joint-angle error and the mean grip-strength
+error per sequence, and over all. Taking a tool off its rack fork needs a few millimetres; a ladle's sweep through
 a 300 ml bed about a centimetre.
 """
 
@@ -39,8 +39,9 @@ def main() -> None:
     sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source)
     ik = ArmIK(KitchenLayout())
     table = model.initial_slow_states()
-    medians, grips = [], []
-    print(f"feedback rate {rate}; grip-point error over the motion part (mm), grip-strength error (N)")
+    medians, grips, joint_errors = [], [], []
+    print(f"feedback rate {rate}; grip-point error over the motion part (mm), joint-angle error (rad), "
+          "grip-strength error (N)")
     for index, sequence in enumerate(sequences):
         io = model.io_matrix(sequence)
         with torch.no_grad():
@@ -52,12 +53,14 @@ def main() -> None:
         errors = np.array([np.linalg.norm(ik.forward(a).position - ik.forward(b).position)
                            for a, b in zip(q_ours, q_recorded)])
         grip = float(np.mean(np.abs(ours["grip"][start:, 0] - recorded["grip"][start + 1:, 0])))
+        joint = float(np.mean(np.abs(q_ours - q_recorded)))
         medians.append(np.median(errors))
         grips.append(grip)
+        joint_errors.append(joint)
         print(f"{model.latent_codes[index].name:>20}: median {1000 * np.median(errors):5.1f}  "
-              f"max {1000 * errors.max():5.1f}  grip {grip:4.1f}")
+              f"max {1000 * errors.max():5.1f}  joints {joint:.4f}  grip {grip:4.1f}")
     print(f"all {len(sequences)}: median of medians {1000 * np.median(medians):.1f} mm, "
-          f"mean grip error {np.mean(grips):.1f} N")
+          f"mean joint error {np.mean(joint_errors):.4f} rad, mean grip error {np.mean(grips):.1f} N")
 
 
 if __name__ == "__main__":

@@ -306,12 +306,15 @@ class Demonstrator:
 
 def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                         rng: np.random.Generator | None = None,
-                        scoop: ScoopSettings = ScoopSettings()) -> tuple[StageRecord, DemoChoices | None]:
+                        scoop: ScoopSettings = ScoopSettings(),
+                        perturb: Callable[[np.ndarray], np.ndarray] | None = None
+                        ) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
     The fixed stirring, the gap, then the planned motion part; the natural variation draws from
-    ``rng`` (default: seeded with ``seed``), the ladle scoops with ``scoop``. A plan out of the
-    arm's reach is a trial in which nothing was grasped, and its record says why.
+    ``rng`` (default: seeded with ``seed``), the ladle scoops with ``scoop``. ``perturb`` maps the
+    planned actions (steps, 8) to those executed: how precisely a policy must follow the plan.
+    A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     """
     kitchen.reset(seed)
     kitchen.stir()
@@ -322,6 +325,8 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                                         scoop).plan(kitchen)
     except IKError as error:
         return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
+    if perturb is not None:
+        actions = perturb(actions)
     for action in actions:
         kitchen.step(action)
         monitor.observe()

@@ -416,10 +416,12 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
       closed loop on the demonstrations' own worlds (the training seeds, not a study's), the
       quick model served 4 of 24 trials at 0.8, 7 at 0.95 and 9 at 1.0; the network answers live
       data it was trained to see only 10 % of (0.9 in training) poorly, and 0.95 keeps it online.
-      The learning rate anneals to 1e-5 and the motor and grip errors weigh 5 times: continuing
-      the earlier quick model (constant 1e-3, weight 1) for 1,000 epochs at 1e-4 took its mean
-      one-step joint error over the motion parts from 0.0245 to 0.0214 rad, with weight 10 to
-      0.0191 rad; scripted plans with errors of 0.01 rad served 10 of 18 block trials, 0 rad 15.
+      The learning rate anneals to 1e-5 and the motor and grip errors weigh 5 times, because the
+      robot needs precise commands more than precise contact-sensor forecasts: with a constant
+      1e-3 and weight 1 the model's joint commands missed its own demonstrations by 0.0245 rad
+      on average (``benchmarks/rollout_precision.py``), and the scripted turner plans, executed
+      with smooth joint errors of 0, 0.01 and 0.025 rad, served 15, 9 and 1 of 18 block trials
+      (``benchmarks/demo_success.py --joint-error``).
     - ``tiny``: tiny images and networks so that the tests train a model in seconds.
     """
     chosen = modalities or Modalities()
