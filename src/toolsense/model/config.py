@@ -416,12 +416,14 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
       closed loop on the demonstrations' own worlds (the training seeds, not a study's), the
       quick model served 4 of 24 trials at 0.8, 7 at 0.95 and 9 at 1.0; the network answers live
       data it was trained to see only 10 % of (0.9 in training) poorly, and 0.95 keeps it online.
-      The learning rate anneals to 1e-5 and the motor and grip errors weigh 5 times, because the
-      robot needs precise commands more than precise contact-sensor forecasts: with a constant
-      1e-3 and weight 1 the model's joint commands missed its own demonstrations by 0.0245 rad
-      on average (``benchmarks/rollout_precision.py``), and the scripted turner plans, executed
-      with smooth joint errors of 0, 0.01 and 0.025 rad, served 15, 9 and 1 of 18 block trials
-      (``benchmarks/demo_success.py --joint-error``).
+      The learning rate stays constant and every dimension weighs alike (``mtrnn_final_learning_rate``
+      None, ``mtrnn_motor_weight`` 1). The scripted plans need precise commands: executed with
+      smooth joint errors of 0, 0.01 and 0.025 rad they served 15, 9 and 1 of 18 block trials and
+      15, 8 and 1 of 18 grain trials (``benchmarks/demo_success.py --joint-error``), and this
+      preset's model misses its own demonstrations by 0.0245 rad on average
+      (``benchmarks/rollout_precision.py``). Annealing to 1e-5 with the motor and grip errors
+      weighing 5 times, trained from the start on the same data, missed them by 0.0267 rad
+      (10.4 mm at the grip point against 9.8), so it is not the default.
     - ``tiny``: tiny images and networks so that the tests train a model in seconds.
     """
     chosen = modalities or Modalities()
@@ -439,8 +441,7 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
             train=TrainConfig(cae_optimizer="adam", cae_learning_rate=1e-3, cae_epochs=40,
                               cae_batch_size=32, cae_frame_stride=10, mtrnn_optimizer="adam",
                               mtrnn_learning_rate=1e-3, mtrnn_gradient_clip=0.01,
-                              mtrnn_epochs=20_000, mtrnn_final_learning_rate=1e-5,
-                              mtrnn_motor_weight=5.0, checkpoint_every_s=30.0))
+                              mtrnn_epochs=20_000, checkpoint_every_s=30.0))
     elif name == "tiny":
         run = RunConfig(
             model=ModelConfig(cae=CAEConfig(image_height=12, image_width=16, channels=(4, 8),
