@@ -53,3 +53,24 @@ def test_the_correct_demonstration_serves_and_each_wrong_one_fails(catalogue, wo
         stages = (stages,) if isinstance(stages, str) else stages
         assert _failed_stage(record) in stages, f"{name}: {variant} failed at an unexpected stage: {record.failure}"
     kitchen.close()
+
+
+def test_the_perturbed_plan_is_the_one_executed(catalogue, world):
+    kitchen = Kitchen(catalogue["bread"], 1, world)
+    seen = []
+
+    def unchanged(actions):
+        seen.append(actions.shape)
+        return actions
+
+    def off_by(actions):
+        shifted = actions.copy()
+        shifted[:, :6] += 0.05  # rad on every arm joint: the blade misses the block by centimetres
+        return shifted
+
+    plain = demonstration_trial(kitchen, SEED)[0]
+    assert demonstration_trial(kitchen, SEED, perturb=unchanged)[0] == plain
+    assert seen == [(world.motion_steps, 8)]
+    perturbed = demonstration_trial(kitchen, SEED, perturb=off_by)[0]
+    assert plain.success and not perturbed.success
+    kitchen.close()
