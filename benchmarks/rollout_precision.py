@@ -7,8 +7,9 @@ recorded observations, mixed with the network's own predictions at the feedback 
 generation rate by default, as in the closed loop), and the predicted joint angles of the motion
 part are turned into grip-point positions (forward kinematics) and compared with the recorded
 ones. Prints median and maximum distance, the mean joint-angle error and the mean grip-strength
-error per sequence, and over all. Taking a tool off its rack fork needs a few millimetres; a ladle's sweep through
-a 300 ml bed about a centimetre.
+error per sequence, and over all. Taking a tool off its rack fork needs a few millimetres; a
+ladle's sweep through a 300 ml bed about a centimetre (``benchmarks/demo_success.py
+--joint-error`` shows how the demonstrator's own plans fare with a given joint error).
 """
 
 from __future__ import annotations
