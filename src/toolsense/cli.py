@@ -137,27 +137,38 @@ def train(
     mtrnn_epochs: Optional[int] = typer.Option(None, min=1, help="MTRNN epochs (default: the preset's)"),
     motor_source: Optional[str] = typer.Option(None, help="motor values: command (the joint targets sent) | observed "
                                                "(the measured angles); default: the preset's (command)"),
+    mtrnn_learning_rate: Optional[float] = typer.Option(None, help="MTRNN learning rate (default: the preset's)"),
+    mtrnn_final_learning_rate: Optional[float] = typer.Option(
+        None, help="anneal the MTRNN learning rate along a half cosine to this (default: the preset's, constant)"),
+    mtrnn_motor_weight: Optional[float] = typer.Option(
+        None, help="weight of the motor and grip errors in Eq. 5 (default: the preset's, 1)"),
+    start_from: Optional[Path] = typer.Option(
+        None, help="a finished model on the same data to continue: its CAE is kept, its MTRNN and Cs(0) go on "
+                   "training for --mtrnn-epochs more epochs"),
 ) -> None:
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
     from .data.episodes import DatasetError
     from .experiments.datasets import load_sequences
-    from .model import ModelFormatError, SequenceFormatError, TrainingStateError, rich_progress
+    from .model import ModelFormatError, SequenceFormatError, TrainingStateError, load_model, rich_progress
     from .model.config import ConfigError, Modalities, preset as model_preset
 
     try:
         import dataclasses
 
         config = model_preset(preset, Modalities.parse(modalities))
-        if mtrnn_epochs is not None:
-            config = dataclasses.replace(config, train=dataclasses.replace(config.train, mtrnn_epochs=mtrnn_epochs))
+        overrides = {"mtrnn_epochs": mtrnn_epochs, "mtrnn_learning_rate": mtrnn_learning_rate,
+                     "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight}
+        config = dataclasses.replace(config, train=dataclasses.replace(
+            config.train, **{name: value for name, value in overrides.items() if value is not None}))
         if motor_source is not None:
             config = dataclasses.replace(config, model=dataclasses.replace(config.model, motor_source=motor_source))
+        start = load_model(start_from, modalities=config.model.modalities) if start_from is not None else None
         cae = config.model.cae
         sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
         with rich_progress() as progress:
             from .model import train_model
 
-            model = train_model(sequences, config, out, progress=progress)
+            model = train_model(sequences, config, out, progress=progress, start_from=start)
     except (ConfigError, DatasetError, ModelFormatError, SequenceFormatError, TrainingStateError) as error:
         _fail(str(error))
     curves = model.curves

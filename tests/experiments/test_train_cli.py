@@ -46,3 +46,12 @@ def test_train_on_recorded_episodes_then_resume(tmp_path):
     assert document["config"]["train"]["mtrnn_epochs"] == 7
     assert len([line for line in (tmp_path / "short" / "training_curves.csv").read_text().splitlines()
                 if line.startswith("mtrnn,")]) == 7
+    continued = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "continued"), "--preset",
+                                    "tiny", "--start-from", str(tmp_path / "model"), "--mtrnn-epochs", "5",
+                                    "--mtrnn-learning-rate", "0.001", "--mtrnn-motor-weight", "3"])
+    assert continued.exit_code == 0, continued.output
+    train = json.loads((tmp_path / "continued" / "model.json").read_text())["config"]["train"]
+    assert (train["mtrnn_epochs"], train["mtrnn_learning_rate"], train["mtrnn_motor_weight"]) == (5, 0.001, 3.0)
+    refused = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "c2"), "--preset", "tiny",
+                                  "--mtrnn-final-learning-rate", "1"])  # above the starting rate
+    assert refused.exit_code == 2 and "mtrnn_final_learning_rate" in refused.output

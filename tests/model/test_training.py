@@ -115,6 +115,29 @@ def test_interrupted_training_resumes_to_the_same_model(tmp_path, make_sequences
         train_model(sequences, changed, out)
 
 
+def test_training_continues_from_a_finished_model(tmp_path, tiny_trained, make_sequences) -> None:
+    start = tiny_trained.model
+    config = dataclasses.replace(start.config, train=dataclasses.replace(
+        start.config.train, mtrnn_epochs=40, mtrnn_learning_rate=1e-3, mtrnn_motor_weight=2.0))
+    continued = train_model(tiny_trained.sequences, config, tmp_path / "continued", start_from=start)
+    # it starts where the start model ended (weighted loss: at least the unweighted), not afresh
+    first = continued.curves.mtrnn_loss[0]
+    assert start.curves.mtrnn_loss[-1] <= first < 0.1 * start.curves.mtrnn_loss[0]
+    assert len(continued.curves.mtrnn_loss) == 40 and not continued.curves.cae_loss
+    for a, b in zip(continued.cae.state_dict().values(), start.cae.state_dict().values()):
+        assert torch.equal(a, b)
+    assert not torch.equal(continued.mtrnn.weight, start.mtrnn.weight)
+    assert train_model(tiny_trained.sequences, config, tmp_path / "continued", start_from=start).curves == continued.curves
+
+    other = make_sequences(start.config.model.cae, per_family=1, length=30)
+    with pytest.raises(TrainingStateError, match="field 'data_fingerprint'"):
+        train_model(other, config, tmp_path / "other", start_from=start)
+    wider = dataclasses.replace(config, model=dataclasses.replace(config.model, mtrnn=dataclasses.replace(
+        config.model.mtrnn, fast_size=13)))
+    with pytest.raises(TrainingStateError, match="field 'config.model'"):
+        train_model(tiny_trained.sequences, wider, tmp_path / "wider", start_from=start)
+
+
 def test_the_learning_rate_anneals_from_the_first_epoch_to_the_last() -> None:
     train = dataclasses.replace(preset("tiny").train, mtrnn_learning_rate=1e-2, mtrnn_epochs=101,
                                 mtrnn_final_learning_rate=1e-4)

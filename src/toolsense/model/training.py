@@ -56,18 +56,25 @@ class TrainingStateError(ValueError):
 
 
 def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir: Path | str,
-                progress: ProgressCallback | None = None) -> TrainedModel:
+                progress: ProgressCallback | None = None,
+                start_from: TrainedModel | None = None) -> TrainedModel:
     """Train CAE and MTRNN on ``sequences``, write the model to ``out_dir``, and return it.
 
     All sequences must have the same length (the paper: 434 steps). Resumes from
     ``out_dir/training_state`` when present; returns the finished model directly when
     ``out_dir`` already holds one trained on the same data with the same configuration.
+    ``start_from``: a finished model of the same architecture on the same data to continue
+    training (e.g. at a lower learning rate): its CAE is kept as it is, and its MTRNN weights and
+    Cs(0) table are where ``config.train.mtrnn_epochs`` more epochs start; the new model's
+    curves hold those epochs only.
     """
     _check_sequences(sequences, config)
     out_dir = Path(out_dir)
+    fingerprint = data_fingerprint(sequences)
+    if start_from is not None:
+        _check_start(start_from, config, fingerprint)
     state_dir = out_dir / STATE_DIR
     state_dir.mkdir(parents=True, exist_ok=True)
-    fingerprint = data_fingerprint(sequences)
     device = resolve_device(config.train.device)
     report = progress or (lambda event: None)
 
@@ -82,8 +89,11 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
     cae_curve = _Curve()
     features: list[np.ndarray | None] = [None] * len(sequences)
     if config.model.modalities.image:
-        cae, cae_curve = _train_cae(sequences, config, device, state_dir / "cae.safetensors",
-                                    fingerprint, report)
+        if start_from is not None:
+            cae = start_from.cae.to(device).eval()
+        else:
+            cae, cae_curve = _train_cae(sequences, config, device, state_dir / "cae.safetensors",
+                                        fingerprint, report)
         features = _encode_sequences(cae, sequences, report)
 
     normalizer = IONormalizer.fit(config.model.io_layout, [s.blocks() for s in sequences])
@@ -92,7 +102,7 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
                               device=device)
     mtrnn, slow_table, mtrnn_curve = _train_mtrnn(targets, config, device,
                                                   state_dir / "mtrnn.safetensors", fingerprint,
-                                                  report)
+                                                  report, start_from)
     model = TrainedModel(
         config=config, cae=cae, mtrnn=mtrnn, normalizer=normalizer,
         latent_codes=latent_codes_for(sequences, slow_table), data_fingerprint=fingerprint,
@@ -102,6 +112,24 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
                               mtrnn_loss_per_value=tuple(mtrnn_curve.per_value)))
     save_model(model, out_dir)
     return model
+
+
+def _check_start(start_from: TrainedModel, config: RunConfig, fingerprint: str) -> None:
+    if start_from.data_fingerprint != fingerprint:
+        raise TrainingStateError("start model: field 'data_fingerprint': it was trained on other data")
+    if start_from.config.model != config.model:
+        raise TrainingStateError("start model: field 'config.model': its architecture, modalities or "
+                                 "motor source differ from this run's")
+
+
+def _start_digest(start_from: TrainedModel | None) -> str | None:
+    """Ties a resumable state to the model it continues (None: trained from scratch)."""
+    if start_from is None:
+        return None
+    digest = hashlib.blake2b(digest_size=16)
+    for tensor in (start_from.mtrnn.weight, start_from.mtrnn.bias, start_from.initial_slow_states()):
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
 
 
 def data_fingerprint(sequences: Sequence[SequenceArrays]) -> str:
@@ -183,11 +211,13 @@ def _optimizer(name: str, parameters: list[Tensor], learning_rate: float,
 class _StageState:
     """A stage's resumable state file: module tensors, optimiser state, epoch and curve."""
 
-    def __init__(self, path: Path, stage: str, config: RunConfig, fingerprint: str):
+    def __init__(self, path: Path, stage: str, config: RunConfig, fingerprint: str,
+                 start: str | None = None):
         self.path = path
         self.stage = stage
         self.identity = {"format": STATE_FORMAT, "version": STATE_VERSION, "stage": stage,
-                         "config": config.to_dict(), "fingerprint": fingerprint}
+                         "config": config.to_dict(), "fingerprint": fingerprint,
+                         "start": start}  # states written before "start" existed read as None: from scratch
         self.last_save = time.monotonic()
         self.interval = config.train.checkpoint_every_s
 
@@ -295,16 +325,22 @@ def motor_loss_weights(config: ModelConfig, motor_weight: float) -> Tensor:
 
 
 def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state_path: Path,
-                 fingerprint: str, report: ProgressCallback) -> tuple[MTRNN, Tensor, _Curve]:
+                 fingerprint: str, report: ProgressCallback, start_from: TrainedModel | None = None
+                 ) -> tuple[MTRNN, Tensor, _Curve]:
     """Eq. 5 over all whole sequences at once, one update of weights and Cs(0) per epoch."""
     train, mtrnn_config = config.train, config.model.mtrnn
     mtrnn = MTRNN(config.model.io_size, mtrnn_config,
                   generator=torch.Generator().manual_seed(_seed(config, 2)), device=device)
     slow_table = torch.zeros(len(targets), mtrnn_config.slow_size, device=device,
                              requires_grad=True)  # Cs(0) starts at 0 (Sec. IV-B)
+    if start_from is not None:
+        with torch.no_grad():
+            mtrnn.weight.copy_(start_from.mtrnn.weight)
+            mtrnn.bias.copy_(start_from.mtrnn.bias)
+            slow_table.copy_(start_from.initial_slow_states())
     optimizer = _optimizer(train.mtrnn_optimizer, [mtrnn.weight, mtrnn.bias, slow_table],
                            train.mtrnn_learning_rate)
-    state = _StageState(state_path, "mtrnn", config, fingerprint)
+    state = _StageState(state_path, "mtrnn", config, fingerprint, _start_digest(start_from))
     start, saved, curve = state.load(optimizer)
     if saved:
         with torch.no_grad():
