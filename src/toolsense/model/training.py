@@ -316,11 +316,10 @@ def annealed_learning_rate(train: TrainConfig, epoch: int) -> float:
 
 
 def motor_loss_weights(config: ModelConfig, motor_weight: float) -> Tensor:
-    """Per-IO-dimension weights of Eq. 5's squared error: ``motor_weight`` on motor and grip, 1 elsewhere."""
-    weights = torch.ones(config.io_size)
-    for block in config.io_layout:
-        if block.name in ("motor", "grip"):
-            weights[block.start:block.stop] = motor_weight
+    """Per-IO-dimension weights of Eq. 5's squared error: ``motor_weight`` on motor and grip, 1 on
+    the sensor dimensions (those of Eq. 8)."""
+    weights = torch.full((config.io_size,), float(motor_weight))
+    weights[list(config.sensor_indices)] = 1.0
     return weights
 
 
