@@ -52,6 +52,8 @@ def test_train_on_recorded_episodes_then_resume(tmp_path):
     assert continued.exit_code == 0, continued.output
     train = json.loads((tmp_path / "continued" / "model.json").read_text())["config"]["train"]
     assert (train["mtrnn_epochs"], train["mtrnn_learning_rate"], train["mtrnn_motor_weight"]) == (5, 0.001, 3.0)
+    provenance = json.loads((tmp_path / "continued" / "model.json").read_text())["continued_from"]
+    assert provenance["model"] == str(tmp_path / "model") and len(provenance["mtrnn_digest"]) == 32
     refused = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "c2"), "--preset", "tiny",
                                   "--mtrnn-final-learning-rate", "1"])  # above the starting rate
     assert refused.exit_code == 2 and "mtrnn_final_learning_rate" in refused.output

@@ -128,10 +128,18 @@ def test_training_continues_from_a_finished_model(tmp_path, tiny_trained, make_s
         assert torch.equal(a, b)
     assert not torch.equal(continued.mtrnn.weight, start.mtrnn.weight)
     assert train_model(tiny_trained.sequences, config, tmp_path / "continued", start_from=start).curves == continued.curves
+    # the continued model says what it continued, in memory and in its folder
+    assert continued.continued_from is not None and continued.continued_from.model is None
+    reread = load_model(tmp_path / "continued")
+    assert reread.continued_from == continued.continued_from and reread.source == str(tmp_path / "continued")
+    assert load_model(tiny_trained.directory).continued_from is None
 
     other = make_sequences(start.config.model.cae, per_family=1, length=30)
-    with pytest.raises(TrainingStateError, match="field 'data_fingerprint'"):
+    with pytest.raises(TrainingStateError, match="start model: field 'training_data.fingerprint'"):
         train_model(other, config, tmp_path / "other", start_from=start)
+    saved_start = load_model(tiny_trained.directory)  # a model read from a folder is named by it
+    with pytest.raises(TrainingStateError, match=f"{tiny_trained.directory / 'model.json'}: field 'training_data"):
+        train_model(other, config, tmp_path / "other", start_from=saved_start)
     wider = dataclasses.replace(config, model=dataclasses.replace(config.model, mtrnn=dataclasses.replace(
         config.model.mtrnn, fast_size=13)))
     with pytest.raises(TrainingStateError, match="field 'config.model'"):

@@ -297,6 +297,20 @@ def test_modalities_other_than_the_callers_are_refused(saved, variant: str,
         assert (model is not None) == (expected == saved_modalities)
 
 
+@pytest.mark.parametrize("entry", [None, "model", {"model": 3, "mtrnn_digest": "ab"}, {"mtrnn_digest": "ab"},
+                                   {"model": None, "mtrnn_digest": 5}, {"model": "m", "mtrnn_digest": "ab", "x": 1}])
+def test_a_malformed_continued_from_is_refused(saved, entry: Any) -> None:
+    with copy_of(saved["full"]) as directory:
+        path = directory / MODEL_JSON
+        document = json.loads(path.read_text())
+        document["continued_from"] = entry
+        path.write_text(json_text(document))
+        refuses(directory, MODEL_JSON, "'continued_from'")
+        document["continued_from"] = {"model": None, "mtrnn_digest": "ab"}
+        path.write_text(json_text(document))
+        assert load_model(directory).continued_from.mtrnn_digest == "ab"
+
+
 def test_another_models_json_beside_these_weights_is_refused(saved) -> None:
     with copy_of(saved["full"]) as directory:
         shutil.copyfile(saved["blind"] / MODEL_JSON, directory / MODEL_JSON)

@@ -4,7 +4,8 @@ Files (``FORMAT_VERSION`` 2; 2 added ``config.model.motor_source``):
 
 - ``model.json``: format and version, the full `RunConfig` (sizes, modalities, training), the
   IO layout, the normalisation bounds, and what the training data were (count, length,
-  fingerprint). Written last, so its presence marks a complete model.
+  fingerprint), and for a continued training ``continued_from``: the start model's folder and a
+  digest of its MTRNN weights and Cs(0) table. Written last, so its presence marks a complete model.
 - ``weights.safetensors``: ``cae.*`` (absent without the image modality), ``mtrnn.weight``,
   ``mtrnn.bias`` and ``latent.initial_slow_states``, the Cs(0) table (sequences x slow).
 - ``latent_codes.csv``: the same Cs(0) table with each training sequence's index, name,
@@ -35,7 +36,7 @@ from toolsense.model.cae import CAE
 from toolsense.model.config import ConfigError, Modalities, RunConfig
 from toolsense.model.mtrnn import MTRNN
 from toolsense.model.normalize import IONormalizer
-from toolsense.model.trained import (LatentCode, TrainedModel, TrainingCurves,
+from toolsense.model.trained import (ContinuedFrom, LatentCode, TrainedModel, TrainingCurves,
                                      resolve_device)
 
 FORMAT_NAME = "toolsense-model"
@@ -121,6 +122,9 @@ def save_model(model: TrainedModel, directory: Path | str) -> Path:
         "training_data": {"sequence_count": len(model.latent_codes),
                           "fingerprint": model.data_fingerprint},
     }
+    if model.continued_from is not None:
+        document["continued_from"] = {"model": model.continued_from.model,
+                                      "mtrnn_digest": model.continued_from.mtrnn_digest}
     atomic_write_bytes(directory / MODEL_JSON, (json.dumps(document, indent=2) + "\n").encode())
     return directory
 
@@ -138,6 +142,7 @@ def load_model(directory: Path | str, *, device: torch.device | str | None = Non
     document = _read_model_json(directory / MODEL_JSON)
     config, normalizer, sequence_count, fingerprint = _parse_model_json(document,
                                                                         directory / MODEL_JSON)
+    continued_from = _parse_continued_from(document, directory / MODEL_JSON)
     if modalities is not None and modalities != config.model.modalities:
         raise ModelFormatError(f"{directory / MODEL_JSON}: field 'modalities' is "
                                f"{config.model.modalities.label}, expected {modalities.label}")
@@ -165,7 +170,21 @@ def load_model(directory: Path | str, *, device: torch.device | str | None = Non
         mtrnn.weight.copy_(tensors["mtrnn.weight"])
         mtrnn.bias.copy_(tensors["mtrnn.bias"])
     return TrainedModel(config=config, cae=cae, mtrnn=mtrnn, normalizer=normalizer,
-                        latent_codes=latent_codes, data_fingerprint=fingerprint, curves=curves)
+                        latent_codes=latent_codes, data_fingerprint=fingerprint, curves=curves,
+                        continued_from=continued_from, source=str(directory))
+
+
+def _parse_continued_from(document: dict[str, Any], path: Path) -> ContinuedFrom | None:
+    """The optional provenance of a continued training (absent: trained from scratch)."""
+    if "continued_from" not in document:
+        return None
+    entry = document["continued_from"]
+    if not isinstance(entry, dict) or set(entry) != {"model", "mtrnn_digest"} or \
+            not (entry["model"] is None or isinstance(entry["model"], str)) or \
+            not isinstance(entry["mtrnn_digest"], str):
+        raise ModelFormatError(f"{path}: field 'continued_from' must hold 'model' (a folder or null) "
+                               f"and an 'mtrnn_digest' string")
+    return ContinuedFrom(entry["model"], entry["mtrnn_digest"])
 
 
 def _available(device: torch.device) -> torch.device:

@@ -44,6 +44,14 @@ class TrainingCurves:
     mtrnn_loss_per_value: tuple[float, ...] = ()
 
 
+@dataclass(frozen=True)
+class ContinuedFrom:
+    """Which finished model a continued training started from."""
+
+    model: str | None
+    mtrnn_digest: str
+
+
 @dataclass(eq=False)
 class TrainedModel:
     """Everything needed to perceive and act: built by `train_model` or `load_model`.
@@ -59,6 +67,11 @@ class TrainedModel:
     latent_codes: tuple[LatentCode, ...]
     data_fingerprint: str
     curves: TrainingCurves = field(default_factory=TrainingCurves)
+    # Provenance of a continued training (``train_model(start_from=...)``): the start model's
+    # folder (None if it was never saved) and a digest of its MTRNN weights and Cs(0) table.
+    continued_from: ContinuedFrom | None = None
+    # The folder this model was read from (not saved): names it in messages.
+    source: str | None = None
 
     @property
     def device(self) -> torch.device:

@@ -30,7 +30,7 @@ from toolsense.model.config import ModelConfig, RunConfig, TrainConfig
 from toolsense.model.mtrnn import MTRNN
 from toolsense.model.normalize import IONormalizer
 from toolsense.model.sequences import SequenceArrays, SequenceFormatError
-from toolsense.model.trained import (TrainedModel, TrainingCurves, io_matrix,
+from toolsense.model.trained import (ContinuedFrom, TrainedModel, TrainingCurves, io_matrix,
                                      latent_codes_for, resolve_device)
 
 STATE_DIR = "training_state"
@@ -106,6 +106,7 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
     model = TrainedModel(
         config=config, cae=cae, mtrnn=mtrnn, normalizer=normalizer,
         latent_codes=latent_codes_for(sequences, slow_table), data_fingerprint=fingerprint,
+        continued_from=None if start_from is None else ContinuedFrom(start_from.source, _start_digest(start_from)),
         curves=TrainingCurves(cae_loss=tuple(cae_curve.loss),
                               cae_loss_per_value=tuple(cae_curve.per_value),
                               mtrnn_loss=tuple(mtrnn_curve.loss),
@@ -115,10 +116,11 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
 
 
 def _check_start(start_from: TrainedModel, config: RunConfig, fingerprint: str) -> None:
+    where = f"{Path(start_from.source) / MODEL_JSON}" if start_from.source else "start model"
     if start_from.data_fingerprint != fingerprint:
-        raise TrainingStateError("start model: field 'data_fingerprint': it was trained on other data")
+        raise TrainingStateError(f"{where}: field 'training_data.fingerprint': it was trained on other data")
     if start_from.config.model != config.model:
-        raise TrainingStateError("start model: field 'config.model': its architecture, modalities or "
+        raise TrainingStateError(f"{where}: field 'config.model': its architecture, modalities or "
                                  "motor source differ from this run's")
 
 
