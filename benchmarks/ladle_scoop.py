@@ -17,8 +17,6 @@ every parcel out of the pot after the stirring, to see where the lip runs when n
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -30,22 +28,10 @@ import numpy as np  # noqa: E402
 import toolsense  # noqa: E402,F401
 from toolsense.control.demonstrator import Demonstrator, demonstration_trial  # noqa: E402
 from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
-from toolsense.world.scene import KitchenLayout, working_end_outline  # noqa: E402
-from toolsense.world.scripted import ScoopSettings  # noqa: E402
+from toolsense.world.scene import working_end_outline  # noqa: E402
+from overrides import layout_from, scoop_settings  # noqa: E402
 
 HARDEST = "rice:300,dog food:300,milk:300,soy sauce:300,rice:600,coffee beans:600"
-
-
-def scoop_settings(text: str) -> ScoopSettings:
-    fields = json.loads(text)
-    for name in ("dig_tilt", "entry_tip"):
-        if fields.get(name) is not None:
-            fields[name] = math.radians(fields[name])
-    return ScoopSettings(**fields)
-
-
-def layout_from(text: str) -> KitchenLayout:
-    return KitchenLayout(**json.loads(text))
 
 
 def kitchen_for(name: str, amount: float, scale: float, layout_text: str) -> Kitchen:

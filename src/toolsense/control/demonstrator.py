@@ -51,10 +51,6 @@ GRIP_PER_FRICTION = 6.0  # N per unit of the ingredient's friction (drag while s
 WEAK_GRIP = 7.0  # N: swings even a light load, drops a heavy one
 LADLE_CAPACITY_ML = 150.0  # the cup's volume (radius 3.5 cm, depth 4.5 cm, flared walls), rounded down
 CARRY_HEIGHT = 0.16  # working point above the pot bottom / bowl while carrying (m)
-# A shallow bed must be scooped with the lip pressed onto the bottom; a deep one (600 ml) skimmed
-# 1 cm above it, or it resists the sweep until the fingers give and the ladle is wrenched out.
-DEEP_BED_ML = 450.0
-LIP_PRESS_SHALLOW, LIP_PRESS_DEEP = 0.004, -0.01
 TURNER_PRESS = 0.002  # m: the blade is aimed this far below the pot's bottom while it slides
 TURNER_DIG_DEG = -6.0  # the blade's tip a little down, onto the bottom, while sliding under a block
 WRONG_TURNER_CARRY_DEG = -40.0  # wrong_tilt: tan(40 deg) = 0.84, beyond every block's friction
@@ -208,7 +204,7 @@ class Demonstrator:
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
                            round(carry, 2), round(pour, 2), round(pour_yaw, 2), round(float(start[0]), 4), round(float(start[1]), 4),
                            round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2),
-                           1000.0 * (LIP_PRESS_DEEP if kitchen.amount >= DEEP_BED_ML else LIP_PRESS_SHALLOW), target,
+                           1000.0 * self.scoop.press_for(kitchen.amount), target,
                            round(float(rng.uniform(0.93, 1.07)), 3))
 
     def _aim_slide(self, kitchen: Kitchen, choices: DemoChoices, rank: int) -> DemoChoices:

@@ -109,6 +109,11 @@ class ScoopSettings:
     # deep; the cup turns back to ``dig_tilt`` as it sweeps (benchmarks/ladle_scoop.py measures it).
     entry_tip: float = math.radians(-10.0)
     press: float = 0.004  # the lip's target below the pot bottom: the arm's stiffness keeps it on the bottom
+    # A deep bed (``deep_bed_ml`` and more) is skimmed instead, the lip ``deep_press`` below the
+    # bottom (negative: above it), or it resists the sweep until the fingers give and the ladle
+    # is wrenched out.
+    deep_bed_ml: float = 450.0
+    deep_press: float = -0.01
     start: float = -0.04  # cup centre at the start of the sweep
     end: float = 0.04  # ... and at its end: near the far wall, which stops what the cup pushes ahead
     rise: float = 0.03  # the lip rises this much while the cup turns up ...
@@ -116,6 +121,10 @@ class ScoopSettings:
     turn_steps: int = 6
     turn_seconds: float = 2.4
     sweep_seconds: float = 3.0
+
+    def press_for(self, amount_ml: float) -> float:
+        """How far below the pot's bottom the lip is aimed for a bed of ``amount_ml``."""
+        return self.deep_press if amount_ml >= self.deep_bed_ml else self.press
 
 
 def ladle_scoop(layout: KitchenLayout, grip: float, x: float, level_tilt: float,

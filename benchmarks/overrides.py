@@ -1,0 +1,26 @@
+"""Settings a benchmark may override from the command line, as JSON: the scoop and the layout.
+
+Shared by ``demo_success.py`` and ``ladle_scoop.py`` (run as scripts from this folder).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from toolsense.world.scene import KitchenLayout
+from toolsense.world.scripted import ScoopSettings
+
+
+def scoop_settings(text: str) -> ScoopSettings:
+    """``ScoopSettings`` with the JSON's fields replaced (``dig_tilt``, ``entry_tip`` in degrees)."""
+    fields = json.loads(text)
+    for name in ("dig_tilt", "entry_tip"):
+        if fields.get(name) is not None:
+            fields[name] = math.radians(fields[name])
+    return ScoopSettings(**fields)
+
+
+def layout_from(text: str) -> KitchenLayout:
+    """``KitchenLayout`` with the JSON's fields replaced (e.g. ``{"pot_radius": 0.075}``)."""
+    return KitchenLayout(**json.loads(text))
