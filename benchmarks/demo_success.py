@@ -3,6 +3,7 @@
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
               [--ingredients rice,milk] [--preset quick] [--workers 2] [--joint-error 0.01]
               [--layout '{"pot_radius": 0.075}'] [--scoop '{"start": -0.03, "end": 0.03}']
+              [--slide '{"yaw_range_deg": [-45, 45]}']
 
 Every trial: reset with the seed, the fixed stirring, the gap, then the demonstrator's motion
 part, watched by the four-stage judge (``toolsense.world.judge``: right tool first, lifted off the
@@ -12,8 +13,9 @@ the first stage that failed, then success per ingredient and variant. ``--joint-
 a smooth error of about that size (RMS) to each arm joint of the executed plan, two sinusoids of
 3-9 s periods with seeded phases, the kind of slow drift a learned policy's commands show
 (``benchmarks/rollout_precision.py`` measures a model's): how precise a policy must be.
-``--layout`` and ``--scoop`` override the kitchen's layout and the ladle's scoop (JSON, as in
-``ladle_scoop.py``): what the kitchen's proportions do to every ingredient at once.
+``--layout``, ``--scoop`` and ``--slide`` override the kitchen's layout, the ladle's scoop and
+the turner's slide (JSON, as in ``ladle_scoop.py``): what the kitchen's proportions and the
+demonstrator's habits do to every ingredient at once.
 Trials run in at most 2 processes (the machine is shared).
 """
 
@@ -31,7 +33,7 @@ import numpy as np  # noqa: E402
 import toolsense  # noqa: E402,F401
 from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
-from overrides import layout_from, scoop_settings  # noqa: E402
+from overrides import layout_from, scoop_settings, slide_settings  # noqa: E402
 
 
 def smooth_joint_error(size: float, seed: int):
@@ -47,27 +49,29 @@ def smooth_joint_error(size: float, seed: int):
     return perturb
 
 
-def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0, scoop_text: str = "{}") -> dict:
+def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0, scoop_text: str = "{}",
+              slide_text: str = "{}") -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import demonstration_trial
 
     perturb = smooth_joint_error(joint_error, seed) if joint_error > 0 else None
     record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000),
-                                          scoop=scoop_settings(scoop_text), perturb=perturb)
+                                          scoop=scoop_settings(scoop_text), slide=slide_settings(slide_text),
+                                          perturb=perturb)
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
             "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
             "failure": record.failure}
 
 
 def _job(args: tuple) -> list[dict]:
-    name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text = args
+    name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text = args
     kitchen = Kitchen(default_catalogue()[name], amount, world_preset(preset).replace(render=False),
                       layout_from(layout_text))
     out = []
     for variant in variants:
         for seed in seeds:
             try:
-                row = run_trial(kitchen, seed, variant, joint_error, scoop_text)
+                row = run_trial(kitchen, seed, variant, joint_error, scoop_text, slide_text)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
@@ -87,9 +91,11 @@ def main() -> None:
     parser.add_argument("--joint-error", type=float, default=0.0, help="rad: a smooth error on every arm joint")
     parser.add_argument("--layout", default="{}", help="KitchenLayout fields as JSON (e.g. pot_radius)")
     parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt, entry_tip in degrees)")
+    parser.add_argument("--slide", default="{}", help="SlideSettings fields as JSON (yaw_range_deg)")
     args = parser.parse_args()
     layout_from(args.layout)  # refuse a bad setting before any simulation
     scoop_settings(args.scoop)
+    slide_settings(args.slide)
     catalogue = default_catalogue()
     names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
     variants = [v for v in args.variants.split(",") if v]
@@ -100,7 +106,7 @@ def main() -> None:
         amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
             jobs.append((name, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
-                         args.layout, args.scoop))
+                         args.layout, args.scoop, args.slide))
     start = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:

@@ -1,4 +1,4 @@
-"""Settings a benchmark may override from the command line, as JSON: the scoop and the layout.
+"""Settings a benchmark may override from the command line, as JSON: scoop, slide and layout.
 
 Shared by ``demo_success.py`` and ``ladle_scoop.py`` (run as scripts from this folder).
 """
@@ -9,7 +9,7 @@ import json
 import math
 
 from toolsense.world.scene import KitchenLayout
-from toolsense.world.scripted import ScoopSettings
+from toolsense.world.scripted import ScoopSettings, SlideSettings
 
 
 def scoop_settings(text: str) -> ScoopSettings:
@@ -24,3 +24,11 @@ def scoop_settings(text: str) -> ScoopSettings:
 def layout_from(text: str) -> KitchenLayout:
     """``KitchenLayout`` with the JSON's fields replaced (e.g. ``{"pot_radius": 0.075}``)."""
     return KitchenLayout(**json.loads(text))
+
+
+def slide_settings(text: str) -> SlideSettings:
+    """``SlideSettings`` with the JSON's fields replaced (e.g. ``{"yaw_range_deg": [-45, 45]}``)."""
+    fields = json.loads(text)
+    if "yaw_range_deg" in fields:
+        fields["yaw_range_deg"] = tuple(fields["yaw_range_deg"])
+    return SlideSettings(**fields)

@@ -38,7 +38,7 @@ def _failed_stage(record: StageRecord) -> str:
 
 
 @pytest.mark.parametrize("name, amount, wrong", [
-    ("bread", 1, {"wrong_tool": "tool_selection", "wrong_tilt": ("picking_up", "pouring")}),
+    ("bacon", 1, {"wrong_tool": "tool_selection", "wrong_tilt": ("picking_up", "pouring")}),
     ("sesame", 300, {"wrong_tool": "tool_selection", "wrong_tilt": "picking_up"}),
     # a weak grip matters for heavy loads: the heaviest block
     ("tofu", 1, {"weak_grip": ("tool_grasping", "picking_up", "pouring")}),
@@ -56,7 +56,7 @@ def test_the_correct_demonstration_serves_and_each_wrong_one_fails(catalogue, wo
 
 
 def test_the_perturbed_plan_is_the_one_executed(catalogue, world):
-    kitchen = Kitchen(catalogue["bread"], 1, world)
+    kitchen = Kitchen(catalogue["bacon"], 1, world)
     seen = []
 
     def unchanged(actions):

@@ -38,7 +38,7 @@ from ..world.kinematics import ArmIK, IKError, Pose
 from ..world.judge import StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen
 from ..world.scene import LEVEL_TILT, TURNER_BLADE
-from ..world.scripted import (Segment, ScoopSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
+from ..world.scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
                               pose_with_lowest_at, turn_in_place)
 
 VARIANTS = ("correct", "wrong_tool", "weak_grip", "wrong_tilt")
@@ -101,11 +101,12 @@ def _yaw_of(quat: np.ndarray) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0) -> tuple[int, np.ndarray, np.ndarray, float]:
+def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
+                slide: SlideSettings = SlideSettings()) -> tuple[int, np.ndarray, np.ndarray, float]:
     """(block, start, end, yaw) of the turner's slide: blade-centre positions (x, y) and tool yaw.
 
     The blade slides along its own length (the grasp resists that push with the pads' normals),
-    so the slide's direction is the tool's yaw, -120 to 180 deg (the wrist's reach). For each
+    so the slide's direction is the tool's yaw, within ``slide``'s range. For each
     block on the bottom and each candidate direction, the blade should start with its tip 6 mm
     short of the block's near edge and its heel clear of the pot's wall, and end with its tip
     beyond the block's middle; the choice comes closest to both (``rank`` 1, 2, ...: the next
@@ -124,7 +125,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0) -> tu
         block_yaw = _yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{body_index}").id])
         long_axis = np.array([math.cos(block_yaw), math.sin(block_yaw)])
         short_axis = np.array([-long_axis[1], long_axis[0]])
-        for yaw in np.radians(np.arange(-120.0, 181.0, 15.0)):
+        for yaw in slide.yaws():
             direction = np.array([-math.sin(yaw), math.cos(yaw)])
             half_extent = 0.5 * (sx * abs(long_axis @ direction) + sy * abs(short_axis @ direction))
             along = float(offset @ direction)
@@ -152,12 +153,13 @@ class Demonstrator:
     """Plans the motion part for one trial. ``rng`` gives the natural variation between trials."""
 
     def __init__(self, rng: np.random.Generator, variant: str = "correct",
-                 scoop: ScoopSettings = ScoopSettings()) -> None:
+                 scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings()) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"unknown demonstrator variant {variant!r}; known: {', '.join(VARIANTS)}")
         self.rng = rng
         self.variant = variant
         self.scoop = scoop
+        self.slide = slide
         self._ik: dict[Any, ArmIK] = {}
 
     def ik(self, kitchen: Kitchen) -> ArmIK:
@@ -208,7 +210,7 @@ class Demonstrator:
                            round(float(rng.uniform(0.93, 1.07)), 3))
 
     def _aim_slide(self, kitchen: Kitchen, choices: DemoChoices, rank: int) -> DemoChoices:
-        target, start, end, yaw = block_slide(kitchen, self.rng, rank)
+        target, start, end, yaw = block_slide(kitchen, self.rng, rank, self.slide)
         return dataclasses.replace(choices, approach_x=round(float(start[0]), 4), approach_y=round(float(start[1]), 4),
                                    end_x=round(float(end[0]), 4), end_y=round(float(end[1]), 4),
                                    yaw_deg=round(math.degrees(yaw), 2), target_body=target)
@@ -302,14 +304,15 @@ class Demonstrator:
 
 def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                         rng: np.random.Generator | None = None,
-                        scoop: ScoopSettings = ScoopSettings(),
+                        scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
                         perturb: Callable[[np.ndarray], np.ndarray] | None = None
                         ) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
     The fixed stirring, the gap, then the planned motion part; the natural variation draws from
-    ``rng`` (default: seeded with ``seed``), the ladle scoops with ``scoop``. ``perturb`` maps the
-    planned actions (steps, 8) to those executed: how precisely a policy must follow the plan.
+    ``rng`` (default: seeded with ``seed``), the ladle scoops with ``scoop``, the turner slides
+    with ``slide``. ``perturb`` maps the planned actions (steps, 8) to those executed: how
+    precisely a policy must follow the plan.
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     """
     kitchen.reset(seed)
@@ -318,7 +321,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     monitor = TrialMonitor(kitchen)
     try:
         actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant,
-                                        scoop).plan(kitchen)
+                                        scoop, slide).plan(kitchen)
     except IKError as error:
         return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
     if perturb is not None:

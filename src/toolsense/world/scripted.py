@@ -127,6 +127,28 @@ class ScoopSettings:
         return self.deep_press if amount_ml >= self.deep_bed_ml else self.press
 
 
+@dataclass(frozen=True)
+class SlideSettings:
+    """The turner's slide under a block: along its blade, toward the wall that stops the block.
+
+    The slide's direction is the tool's yaw. The demonstrator tries directions from
+    ``yaw_range_deg[0]`` to ``yaw_range_deg[1]`` in ``yaw_step_deg`` steps and takes the one that
+    leaves the blade most room behind the block. The wrist reaches -120 to 180 deg, but a person
+    demonstrating slides the same way each time, toward the far wall: over the whole reach the
+    demonstrations of one block went off in four directions, one of them backwards, which a
+    network trained on four repetitions can only average (``benchmarks/demo_success.py
+    --slide``: 30 of 36 block trials over the whole reach, 27 within 30 deg of +y).
+    """
+
+    yaw_range_deg: tuple[float, float] = (-30.0, 30.0)
+    yaw_step_deg: float = 15.0
+
+    def yaws(self) -> np.ndarray:
+        """The candidate directions (rad)."""
+        low, high = self.yaw_range_deg
+        return np.radians(np.arange(low, high + 1e-9, self.yaw_step_deg))
+
+
 def ladle_scoop(layout: KitchenLayout, grip: float, x: float, level_tilt: float,
                 settings: ScoopSettings = ScoopSettings(), speed: float = 1.0) -> list[Segment]:
     """From above the pot: down into the bed, sweep, turn level (``level_tilt``) and rise."""
