@@ -20,8 +20,10 @@ Choices, all derived from the ingredient's properties and state, with seeded nat
 Variants (by name) that must fail, to show the properties matter: ``wrong_tool`` (the other
 tool), ``weak_grip`` (a grip fit for the lightest load only), ``wrong_tilt`` (each tool picks up
 the wrong way for its load: a nearly level ladle cup dragged through the bed, which collects
-nothing; a turner that slides under the block as it should but lifts and carries it with its blade
-tipped 40 deg tip-down, past any block's friction angle, so the block slides off).
+nothing; a turner that slides under the block as it should but tips its blade 40 deg tip-down,
+past any block's friction angle, before it lifts it out of the pot, so the block slides back in;
+tipped only on the way up, a block held on until the blade was above the rim and slid off its tip
+toward the bowl, a clumsy serve but a serve).
 """
 
 from __future__ import annotations
@@ -248,7 +250,8 @@ class Demonstrator:
                 low(2.5, c.approach_x, c.approach_y, rim + 0.03, dig, yaw),  # over the pot, lined up
                 low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
                 low(3.0, c.end_x, c.end_y, press, dig, yaw),  # slide under the block, against the wall
-                low(1.2, c.end_x, c.end_y, bottom + 0.01, level + math.radians(6.0), yaw),  # tip up
+                # tip up (wrong_tilt: down, so that the blade leaves the pot already tipped)
+                low(1.2, c.end_x, c.end_y, bottom + 0.01, carry if c.variant == "wrong_tilt" else level + math.radians(6.0), yaw),
             ]
             end_x, end_y = c.end_x, c.end_y
         lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])

@@ -133,14 +133,16 @@ class SlideSettings:
 
     The slide's direction is the tool's yaw. The demonstrator tries directions from
     ``yaw_range_deg[0]`` to ``yaw_range_deg[1]`` in ``yaw_step_deg`` steps and takes the one that
-    leaves the blade most room behind the block. The wrist reaches -120 to 180 deg, but a person
-    demonstrating slides the same way each time, toward the far wall: over the whole reach the
-    demonstrations of one block went off in four directions, one of them backwards, which a
-    network trained on four repetitions can only average (``benchmarks/demo_success.py
-    --slide``: 30 of 36 block trials over the whole reach, 27 within 30 deg of +y).
+    leaves the blade most room behind the block; the default range is the wrist's reach. Over
+    it, the four demonstrations of one block may go off in four directions, one backwards. Kept
+    within 30 deg of +y (``(-30, 30)``, the way a person demonstrating slides each time), the
+    demonstrator served 27 of 36 block trials against 30 (``benchmarks/demo_success.py --slide``),
+    and a quick model trained on such demonstrations served 2 of 24 closed-loop trials against 6
+    (``toolsense reproduce --preset quick`` with that range as the default): consistent
+    directions did not make the slide easier to learn here.
     """
 
-    yaw_range_deg: tuple[float, float] = (-30.0, 30.0)
+    yaw_range_deg: tuple[float, float] = (-120.0, 180.0)
     yaw_step_deg: float = 15.0
 
     def yaws(self) -> np.ndarray:
