@@ -246,12 +246,13 @@ class Demonstrator:
             end_x, end_y = c.approach_x, min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
         else:
             press = bottom - TURNER_PRESS
+            # the blade tips up before it rises (wrong_tilt: down, so it leaves the pot already tipped)
+            tip = carry if c.variant == "wrong_tilt" else level + math.radians(6.0)
             out += [
                 low(2.5, c.approach_x, c.approach_y, rim + 0.03, dig, yaw),  # over the pot, lined up
                 low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
                 low(3.0, c.end_x, c.end_y, press, dig, yaw),  # slide under the block, against the wall
-                # tip up (wrong_tilt: down, so that the blade leaves the pot already tipped)
-                low(1.2, c.end_x, c.end_y, bottom + 0.01, carry if c.variant == "wrong_tilt" else level + math.radians(6.0), yaw),
+                low(1.2, c.end_x, c.end_y, bottom + 0.01, tip, yaw),  # tip up
             ]
             end_x, end_y = c.end_x, c.end_y
         lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])

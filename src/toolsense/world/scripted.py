@@ -138,7 +138,7 @@ class SlideSettings:
     within 30 deg of +y (``(-30, 30)``, the way a person demonstrating slides each time), the
     demonstrator served 27 of 36 block trials against 30 (``benchmarks/demo_success.py --slide``),
     and a quick model trained on such demonstrations served 2 of 24 closed-loop trials against 6
-    (``toolsense reproduce --preset quick`` with that range as the default): consistent
+    (``toolsense reproduce --preset quick`` at commit 20a09ae, where it was the default): consistent
     directions did not make the slide easier to learn here.
     """
 
