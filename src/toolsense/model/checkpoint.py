@@ -19,6 +19,7 @@ configuration, and any mismatch raises `ModelFormatError` naming the file and th
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -123,8 +124,7 @@ def save_model(model: TrainedModel, directory: Path | str) -> Path:
                           "fingerprint": model.data_fingerprint},
     }
     if model.continued_from is not None:
-        document["continued_from"] = {"model": model.continued_from.model,
-                                      "mtrnn_digest": model.continued_from.mtrnn_digest}
+        document["continued_from"] = dataclasses.asdict(model.continued_from)
     atomic_write_bytes(directory / MODEL_JSON, (json.dumps(document, indent=2) + "\n").encode())
     return directory
 
@@ -184,7 +184,7 @@ def _parse_continued_from(document: dict[str, Any], path: Path) -> ContinuedFrom
             not isinstance(entry["mtrnn_digest"], str):
         raise ModelFormatError(f"{path}: field 'continued_from' must hold 'model' (a folder or null) "
                                f"and an 'mtrnn_digest' string")
-    return ContinuedFrom(entry["model"], entry["mtrnn_digest"])
+    return ContinuedFrom(**entry)
 
 
 def _available(device: torch.device) -> torch.device:

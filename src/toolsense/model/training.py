@@ -71,8 +71,10 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
     _check_sequences(sequences, config)
     out_dir = Path(out_dir)
     fingerprint = data_fingerprint(sequences)
+    continued_from = None
     if start_from is not None:
         _check_start(start_from, config, fingerprint)
+        continued_from = ContinuedFrom(start_from.source, _start_digest(start_from))
     state_dir = out_dir / STATE_DIR
     state_dir.mkdir(parents=True, exist_ok=True)
     device = resolve_device(config.train.device)
@@ -102,11 +104,11 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
                               device=device)
     mtrnn, slow_table, mtrnn_curve = _train_mtrnn(targets, config, device,
                                                   state_dir / "mtrnn.safetensors", fingerprint,
-                                                  report, start_from)
+                                                  report, start_from, continued_from)
     model = TrainedModel(
         config=config, cae=cae, mtrnn=mtrnn, normalizer=normalizer,
         latent_codes=latent_codes_for(sequences, slow_table), data_fingerprint=fingerprint,
-        continued_from=None if start_from is None else ContinuedFrom(start_from.source, _start_digest(start_from)),
+        continued_from=continued_from,
         curves=TrainingCurves(cae_loss=tuple(cae_curve.loss),
                               cae_loss_per_value=tuple(cae_curve.per_value),
                               mtrnn_loss=tuple(mtrnn_curve.loss),
@@ -124,10 +126,8 @@ def _check_start(start_from: TrainedModel, config: RunConfig, fingerprint: str) 
                                  "motor source differ from this run's")
 
 
-def _start_digest(start_from: TrainedModel | None) -> str | None:
-    """Ties a resumable state to the model it continues (None: trained from scratch)."""
-    if start_from is None:
-        return None
+def _start_digest(start_from: TrainedModel) -> str:
+    """Ties a continued model, and its resumable state, to the model it continues."""
     digest = hashlib.blake2b(digest_size=16)
     for tensor in (start_from.mtrnn.weight, start_from.mtrnn.bias, start_from.initial_slow_states()):
         digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
@@ -326,8 +326,8 @@ def motor_loss_weights(config: ModelConfig, motor_weight: float) -> Tensor:
 
 
 def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state_path: Path,
-                 fingerprint: str, report: ProgressCallback, start_from: TrainedModel | None = None
-                 ) -> tuple[MTRNN, Tensor, _Curve]:
+                 fingerprint: str, report: ProgressCallback, start_from: TrainedModel | None = None,
+                 continued_from: ContinuedFrom | None = None) -> tuple[MTRNN, Tensor, _Curve]:
     """Eq. 5 over all whole sequences at once, one update of weights and Cs(0) per epoch."""
     train, mtrnn_config = config.train, config.model.mtrnn
     mtrnn = MTRNN(config.model.io_size, mtrnn_config,
@@ -341,7 +341,8 @@ def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state
             slow_table.copy_(start_from.initial_slow_states())
     optimizer = _optimizer(train.mtrnn_optimizer, [mtrnn.weight, mtrnn.bias, slow_table],
                            train.mtrnn_learning_rate)
-    state = _StageState(state_path, "mtrnn", config, fingerprint, _start_digest(start_from))
+    start_digest = None if continued_from is None else continued_from.mtrnn_digest  # None: from scratch
+    state = _StageState(state_path, "mtrnn", config, fingerprint, start_digest)
     start, saved, curve = state.load(optimizer)
     if saved:
         with torch.no_grad():
