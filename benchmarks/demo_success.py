@@ -33,6 +33,7 @@ import numpy as np  # noqa: E402
 import toolsense  # noqa: E402,F401
 from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
+from toolsense.world.scripted import ScoopSettings, SlideSettings  # noqa: E402
 from overrides import layout_from, scoop_settings, slide_settings  # noqa: E402
 
 
@@ -49,15 +50,14 @@ def smooth_joint_error(size: float, seed: int):
     return perturb
 
 
-def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0, scoop_text: str = "{}",
-              slide_text: str = "{}") -> dict:
+def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0,
+              scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings()) -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import demonstration_trial
 
     perturb = smooth_joint_error(joint_error, seed) if joint_error > 0 else None
     record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000),
-                                          scoop=scoop_settings(scoop_text), slide=slide_settings(slide_text),
-                                          perturb=perturb)
+                                          scoop=scoop, slide=slide, perturb=perturb)
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
             "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
             "failure": record.failure}
@@ -67,11 +67,12 @@ def _job(args: tuple) -> list[dict]:
     name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text = args
     kitchen = Kitchen(default_catalogue()[name], amount, world_preset(preset).replace(render=False),
                       layout_from(layout_text))
+    scoop, slide = scoop_settings(scoop_text), slide_settings(slide_text)
     out = []
     for variant in variants:
         for seed in seeds:
             try:
-                row = run_trial(kitchen, seed, variant, joint_error, scoop_text, slide_text)
+                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
