@@ -1,7 +1,7 @@
 """Success of the scripted demonstrator and its wrong variants over the ingredient catalogue.
 
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
-              [--ingredients rice,milk] [--preset quick] [--workers 2] [--joint-error 0.01]
+              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01]
               [--layout '{"pot_radius": 0.075}'] [--scoop '{"start": -0.03, "end": 0.03}']
               [--slide '{"yaw_range_deg": [-45, 45]}']
 
@@ -9,7 +9,10 @@ Every trial: reset with the seed, the fixed stirring, the gap, then the demonstr
 part, watched by the four-stage judge (``toolsense.world.judge``: right tool first, lifted off the
 rack and held to the end, more than 50 ml or at least 1 block on the tool when it leaves the pot
 and in the bowl at the end, at most 30 ml / 0 blocks spilled). Prints each trial's figures and
-the first stage that failed, then success per ingredient and variant. ``--joint-error RAD`` adds
+the first stage that failed, then success per ingredient and variant. Every ingredient runs at
+both amounts by default; the catalogue declares the amounts each is used at (the trained ones at
+both, the untrained at 600 ml or 1 block, as in the paper's experiments), and the summary counts
+those trials apart as well (``--amounts catalogue`` runs only them). ``--joint-error RAD`` adds
 a smooth error of about that size (RMS) to each arm joint of the executed plan, two sinusoids of
 3-9 s periods with seeded phases, the kind of slow drift a learned policy's commands show
 (``benchmarks/rollout_precision.py`` measures a model's): how precise a policy must be.
@@ -86,7 +89,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--variants", default="correct,wrong_tool,weak_grip,wrong_tilt")
     parser.add_argument("--ingredients", default="", help="comma-separated names (default: the whole catalogue)")
-    parser.add_argument("--amounts", default="", help="comma-separated amounts (default: 300,600 ml and 1,2 blocks)")
+    parser.add_argument("--amounts", default="", help="comma-separated amounts, or 'catalogue' for each ingredient's "
+                        "own (default: 300,600 ml and 1,2 blocks)")
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--joint-error", type=float, default=0.0, help="rad: a smooth error on every arm joint")
@@ -104,7 +108,10 @@ def main() -> None:
     for name in names:
         ingredient = catalogue[name]
         default = (1.0, 2.0) if ingredient.kind is Kind.BLOCK else (300.0, 600.0)
-        amounts = [float(a) for a in args.amounts.split(",") if a] or default
+        if args.amounts == "catalogue":
+            amounts = list(ingredient.amounts)
+        else:
+            amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
             jobs.append((name, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
                          args.layout, args.scoop, args.slide))
@@ -128,7 +135,9 @@ def main() -> None:
         print(f"{name:>13} " + " ".join(f"{c:>11}" for c in cells))
     for v in variants:
         sel = [r for r in rows if r["variant"] == v]
-        print(f"{v}: {sum(r['success'] for r in sel)}/{len(sel)} succeed")
+        declared = [r for r in sel if r["amount"] in catalogue[r["ingredient"]].amounts]
+        print(f"{v}: {sum(r['success'] for r in sel)}/{len(sel)} succeed; at the amounts the catalogue declares "
+              f"(those the experiments use): {sum(r['success'] for r in declared)}/{len(declared)}")
 
 
 if __name__ == "__main__":

@@ -41,9 +41,7 @@ def kitchen_for(name: str, amount: float, scale: float, layout_text: str) -> Kit
 
 def stirred_kitchen(name: str, amount: float, seed: int, scale: float, layout_text: str) -> Kitchen:
     kitchen = kitchen_for(name, amount, scale, layout_text)
-    kitchen.reset(seed)
-    kitchen.stir()
-    kitchen.remove_spatula()
+    kitchen.perception_part(seed)
     return kitchen
 
 

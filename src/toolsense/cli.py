@@ -94,6 +94,9 @@ def collect(
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
     seed: int = typer.Option(0, help="base seed of every trial"),
     max_attempts: Optional[int] = typer.Option(None, min=1, help="trials per episode before giving up (default: the preset's)"),
+    repetitions: Optional[int] = typer.Option(None, min=1, help="episodes per ingredient and amount (default: the "
+                                              "preset's; the paper's 4). Episode seeds do not depend on it, so "
+                                              "more repetitions in a folder of fewer add episodes to it"),
 ) -> None:
     """Record the training demonstrations (paper: 6 ingredients x 2 amounts x 4 repetitions)."""
     import dataclasses
@@ -109,6 +112,8 @@ def collect(
     settings = dataclasses.replace(COLLECT_PRESETS[preset], base_seed=seed)
     if max_attempts is not None:
         settings = dataclasses.replace(settings, max_attempts=max_attempts)
+    if repetitions is not None:
+        settings = dataclasses.replace(settings, repetitions=repetitions)
     file = str(ingredients_file) if ingredients_file else None
     try:
         total = len(plan_specs(settings, file))

@@ -36,6 +36,16 @@ def test_paper_plan_is_48_episodes_with_distinct_seeds():
     assert trial_seed(0, specs[5], 1) == trial_seed(0, specs[5], 1)
 
 
+def test_more_repetitions_extend_a_collection_without_changing_its_episodes():
+    import dataclasses
+
+    four = plan_specs(CollectSettings())
+    eight = plan_specs(dataclasses.replace(CollectSettings(), repetitions=8))
+    assert len(eight) == 96 and {s.name for s in four} < {s.name for s in eight}
+    by_name = {s.name: s for s in eight}
+    assert all(trial_seed(0, s, a) == trial_seed(0, by_name[s.name], a) for s in four for a in range(3))
+
+
 def test_failed_trials_are_retried_then_given_up_and_recorded(tmp_path):
     report = collect(tmp_path, SETTINGS, workers=1, planner_factory=still_planner_factory)
     assert report.kept == 0 and report.retries == 4 and sorted(report.failed) == ["bread_1_rep0", "bread_1_rep1"]

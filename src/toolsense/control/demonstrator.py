@@ -319,9 +319,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     precisely a policy must follow the plan.
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     """
-    kitchen.reset(seed)
-    kitchen.stir()
-    kitchen.remove_spatula()
+    kitchen.perception_part(seed)
     monitor = TrialMonitor(kitchen)
     try:
         actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant,

@@ -250,6 +250,14 @@ class Kitchen:
                 on_step(observations[-1])
         return observations
 
+    def perception_part(self, seed: int) -> list[Observation]:
+        """Reset with ``seed``, stir, and the gap: the kitchen as the motion part begins, and the
+        stirring's observations (what a scripted planner or a benchmark starts from)."""
+        self.reset(seed)
+        observations = self.stir()
+        self.remove_spatula()
+        return observations
+
     def remove_spatula(self) -> None:
         """The gap between the two parts (not recorded): open the hand, take the spatula away."""
         command = self._command.copy()
