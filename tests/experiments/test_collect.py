@@ -6,6 +6,7 @@ that never moves, so every trial fails at tool selection and is retried.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -37,8 +38,6 @@ def test_paper_plan_is_48_episodes_with_distinct_seeds():
 
 
 def test_more_repetitions_extend_a_collection_without_changing_its_episodes():
-    import dataclasses
-
     four = plan_specs(CollectSettings())
     eight = plan_specs(dataclasses.replace(CollectSettings(), repetitions=8))
     assert len(eight) == 96 and {s.name for s in four} < {s.name for s in eight}
