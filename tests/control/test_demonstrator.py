@@ -54,3 +54,21 @@ def test_choices_follow_the_ingredient(catalogue, world):
     with pytest.raises(ValueError, match="variant"):
         Demonstrator(np.random.default_rng(0), "sloppy")
     assert set(VARIANTS) == {"correct", "wrong_tool", "weak_grip", "wrong_tilt"}
+
+
+def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, world):
+    from toolsense.control.demonstrator import block_slide
+    from toolsense.world.scripted import SlideSettings
+
+    bread = Kitchen(catalogue["bread"], 1, world)
+    _after_gap(bread, 3)
+    block = bread.ingredient_positions()[0, :2]
+    for settings in (SlideSettings(), SlideSettings(yaw_cost=1.0)):
+        target, start, end, yaw = block_slide(bread, np.random.default_rng(0), slide=settings)
+        direction = np.array([-np.sin(yaw), np.cos(yaw)])
+        assert target == 0
+        assert (block - start) @ direction > 0.02  # the blade starts short of the block ...
+        assert (end - block) @ direction > -0.01  # ... and its centre ends about under it or beyond
+    assert abs(np.degrees(yaw)) <= 3.0  # turning away from +y costs more than any room it gains
+    narrow = Demonstrator(np.random.default_rng(0), slide=SlideSettings(yaw_range_deg=(-15.0, 15.0))).plan(bread)[1]
+    assert abs(narrow.yaw_deg) <= 18.0

@@ -53,7 +53,6 @@ GRIP_PER_FRICTION = 6.0  # N per unit of the ingredient's friction (drag while s
 WEAK_GRIP = 7.0  # N: swings even a light load, drops a heavy one
 LADLE_CAPACITY_ML = 150.0  # the cup's volume (radius 3.5 cm, depth 4.5 cm, flared walls), rounded down
 CARRY_HEIGHT = 0.16  # working point above the pot bottom / bowl while carrying (m)
-TURNER_PRESS = 0.002  # m: the blade is aimed this far below the pot's bottom while it slides
 TURNER_DIG_DEG = -6.0  # the blade's tip a little down, onto the bottom, while sliding under a block
 WRONG_TURNER_CARRY_DEG = -40.0  # wrong_tilt: tan(40 deg) = 0.84, beyond every block's friction
 
@@ -138,7 +137,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
             wanted_heel = along - half_extent - 0.006 - length
             heel = max(wanted_heel, -reach)
             short_of_centre = max(0.0, along + 0.01 - (reach - 0.004))  # the tip must end beyond the block's middle
-            score = (heel - wanted_heel) + 2.0 * short_of_centre + 0.0005 * abs(yaw)
+            score = (heel - wanted_heel) + 2.0 * short_of_centre + slide.yaw_cost * abs(yaw)
             candidates.append((score, int(body_index), yaw, heel, reach - 0.004, offset - along * direction))
     if not candidates:
         raise IKError("no block lies on the pot's bottom where a turner could slide under it")
@@ -245,7 +244,7 @@ class Demonstrator:
             # rise straight up, but with the level cup's rim clear of the far wall
             end_x, end_y = c.approach_x, min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
         else:
-            press = bottom - TURNER_PRESS
+            press = bottom - self.slide.press
             # the blade tips up before it rises (wrong_tilt: down, so it leaves the pot already tipped)
             tip = carry if c.variant == "wrong_tilt" else level + math.radians(6.0)
             out += [

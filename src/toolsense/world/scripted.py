@@ -140,10 +140,25 @@ class SlideSettings:
     and a quick model trained on such demonstrations served 2 of 24 closed-loop trials against 6
     (``toolsense reproduce --preset quick`` at commit 20a09ae, where it was the default): consistent
     directions did not make the slide easier to learn here.
+
+    ``press``: the blade aimed 2 mm below the bottom; aimed deeper, so that a policy's error
+    lifting the arm would still leave it on the bottom, it jams instead of sliding: over bacon,
+    corn and bread at 1 and 2 blocks, 3 seeds, executed with a smooth joint error of 0, 0.01 and
+    0.025 rad (``benchmarks/demo_success.py --variants correct --ingredients bacon,corn,bread
+    --joint-error E --slide '{"press": P}'``) it served 15, 9 and 1 of 18 at 2 mm, 3, 3 and 0 at
+    8 mm, 4, 6 and 2 at 15 mm. ``yaw_cost``: how much room behind the block a direction nearer +y
+    is worth. A block lying near the pot's centre fits nearly as well either way, so the tiny
+    default lets a millimetre decide between opposite directions (bacon at 1 block in the quick
+    data: +18, +13, +166 and -18 deg); making directions consistent costs room where the round
+    wall meets the blade's corners: over the six blocks at both amounts, 3 seeds
+    (``--ingredients "bacon,corn,bread,plain bread,croissant,tofu" --slide '{"yaw_cost": C}'``),
+    30 of 36 served at 0.0005 m/rad, 27 at 0.01, 25 at 0.03.
     """
 
     yaw_range_deg: tuple[float, float] = (-120.0, 180.0)
     yaw_step_deg: float = 15.0
+    press: float = 0.002  # m: the blade is aimed this far below the pot's bottom while it slides
+    yaw_cost: float = 0.0005  # m of lost room behind the block worth one radian of turning away from +y
 
     def yaws(self) -> np.ndarray:
         """The candidate directions (rad)."""
