@@ -70,5 +70,10 @@ def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, wo
         assert (block - start) @ direction > 0.02  # the blade starts short of the block ...
         assert (end - block) @ direction > -0.01  # ... and its centre ends about under it or beyond
     assert abs(np.degrees(yaw)) <= 3.0  # turning away from +y costs more than any room it gains
+    forward = bread.ingredient_positions() + np.array([0.0, 0.03, 0.0])  # room enough behind it
+    bread.set_ingredient_positions(forward)
+    near, wall = (block_slide(bread, np.random.default_rng(0), slide=SlideSettings(yaw_cost=1.0, from_wall=from_wall))[1]
+                  for from_wall in (False, True))
+    assert near[1] - wall[1] > 0.01  # from the wall, the slide starts further back
     narrow = Demonstrator(np.random.default_rng(0), slide=SlideSettings(yaw_range_deg=(-15.0, 15.0))).plan(bread)[1]
     assert abs(narrow.yaw_deg) <= 18.0

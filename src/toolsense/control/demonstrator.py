@@ -138,7 +138,8 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
             heel = max(wanted_heel, -reach)
             short_of_centre = max(0.0, along + 0.01 - (reach - 0.004))  # the tip must end beyond the block's middle
             score = (heel - wanted_heel) + 2.0 * short_of_centre + slide.yaw_cost * abs(yaw)
-            candidates.append((score, int(body_index), yaw, heel, reach - 0.004, offset - along * direction))
+            start_heel = -reach if slide.from_wall else heel
+            candidates.append((score, int(body_index), yaw, start_heel, reach - 0.004, offset - along * direction))
     if not candidates:
         raise IKError("no block lies on the pot's bottom where a turner could slide under it")
     candidates.sort(key=lambda candidate: candidate[0])

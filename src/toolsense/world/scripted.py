@@ -111,7 +111,7 @@ class ScoopSettings:
     press: float = 0.004  # the lip's target below the pot bottom: the arm's stiffness keeps it on the bottom
     # A deep bed (``deep_bed_ml`` and more) is skimmed instead, the lip ``deep_press`` below the
     # bottom (negative: above it), or it resists the sweep until the fingers give and the ladle
-    # is wrenched out.
+    # is wrenched out (one height for both amounts serves fewer: README, "The model and training").
     deep_bed_ml: float = 450.0
     deep_press: float = -0.01
     start: float = -0.04  # cup centre at the start of the sweep
@@ -152,13 +152,18 @@ class SlideSettings:
     data: +18, +13, +166 and -18 deg); making directions consistent costs room where the round
     wall meets the blade's corners: over the six blocks at both amounts, 3 seeds
     (``--ingredients "bacon,corn,bread,plain bread,croissant,tofu" --slide '{"yaw_cost": C}'``),
-    30 of 36 served at 0.0005 m/rad, 27 at 0.01, 25 at 0.03.
+    30 of 36 served at 0.0005 m/rad, 27 at 0.01, 25 at 0.03. ``from_wall``: the same run with
+    ``'{"from_wall": true}'`` serves 19 of 36 (corn 0 of 6): pushed across the pot, a block turns
+    and jams against the wall instead of riding onto the blade.
     """
 
     yaw_range_deg: tuple[float, float] = (-120.0, 180.0)
     yaw_step_deg: float = 15.0
     press: float = 0.002  # m: the blade is aimed this far below the pot's bottom while it slides
     yaw_cost: float = 0.0005  # m of lost room behind the block worth one radian of turning away from +y
+    # Start with the heel at the near wall wherever the block lies along the slide (the blade then
+    # pushes it to the far wall), instead of with the tip 6 mm short of the block.
+    from_wall: bool = False
 
     def yaws(self) -> np.ndarray:
         """The candidate directions (rad)."""
