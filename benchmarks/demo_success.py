@@ -3,7 +3,7 @@
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
               [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01]
               [--layout '{"pot_radius": 0.075}'] [--scoop '{"start": -0.03, "end": 0.03}']
-              [--slide '{"yaw_range_deg": [-45, 45]}']
+              [--slide '{"yaw_range_deg": [-45, 45]}'] [--world '{"wrist_spring": 300}']
 
 Every trial: reset with the seed, the fixed stirring, the gap, then the demonstrator's motion
 part, watched by the four-stage judge (``toolsense.world.judge``: right tool first, lifted off the
@@ -16,9 +16,10 @@ those trials apart as well (``--amounts catalogue`` runs only them). ``--joint-e
 a smooth error of about that size (RMS) to each arm joint of the executed plan, two sinusoids of
 3-9 s periods with seeded phases, the kind of slow drift a learned policy's commands show
 (``benchmarks/rollout_precision.py`` measures a model's): how precise a policy must be.
-``--layout``, ``--scoop`` and ``--slide`` override the kitchen's layout, the ladle's scoop and
-the turner's slide (JSON, as in ``ladle_scoop.py``): what the kitchen's proportions and the
-demonstrator's habits do to every ingredient at once.
+``--layout``, ``--scoop``, ``--slide`` and ``--world`` override the kitchen's layout, the ladle's
+scoop, the turner's slide and the world's settings over the preset (JSON, as in
+``ladle_scoop.py``): what the kitchen's proportions, the robot and the demonstrator's habits do
+to every ingredient at once.
 Trials run in at most 2 processes (the machine is shared).
 """
 
@@ -34,10 +35,10 @@ os.environ.setdefault("LP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import toolsense  # noqa: E402,F401
-from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
+from toolsense.world import Kitchen, default_catalogue  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
 from toolsense.world.scripted import ScoopSettings, SlideSettings  # noqa: E402
-from overrides import layout_from, scoop_settings, slide_settings  # noqa: E402
+from overrides import layout_from, scoop_settings, slide_settings, world_from  # noqa: E402
 
 
 def smooth_joint_error(size: float, seed: int):
@@ -67,8 +68,8 @@ def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.
 
 
 def _job(args: tuple) -> list[dict]:
-    name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text = args
-    kitchen = Kitchen(default_catalogue()[name], amount, world_preset(preset).replace(render=False),
+    name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text = args
+    kitchen = Kitchen(default_catalogue()[name], amount, world_from(preset, world_text).replace(render=False),
                       layout_from(layout_text))
     scoop, slide = scoop_settings(scoop_text), slide_settings(slide_text)
     out = []
@@ -97,10 +98,12 @@ def main() -> None:
     parser.add_argument("--layout", default="{}", help="KitchenLayout fields as JSON (e.g. pot_radius)")
     parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt, entry_tip in degrees)")
     parser.add_argument("--slide", default="{}", help="SlideSettings fields as JSON (yaw_range_deg)")
+    parser.add_argument("--world", default="{}", help="WorldConfig fields as JSON over the preset (wrist_spring)")
     args = parser.parse_args()
     layout_from(args.layout)  # refuse a bad setting before any simulation
     scoop_settings(args.scoop)
     slide_settings(args.slide)
+    world_from(args.preset, args.world)
     catalogue = default_catalogue()
     names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
     variants = [v for v in args.variants.split(",") if v]
@@ -114,7 +117,7 @@ def main() -> None:
             amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
             jobs.append((name, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
-                         args.layout, args.scoop, args.slide))
+                         args.layout, args.scoop, args.slide, args.world))
     start = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:

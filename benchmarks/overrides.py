@@ -1,4 +1,4 @@
-"""Settings a benchmark may override from the command line, as JSON: scoop, slide and layout.
+"""Settings a benchmark may override from the command line, as JSON: scoop, slide, layout, world.
 
 Shared by ``demo_success.py`` and ``ladle_scoop.py`` (run as scripts from this folder).
 """
@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 
+from toolsense.world import WorldConfig, world_preset
 from toolsense.world.scene import KitchenLayout
 from toolsense.world.scripted import ScoopSettings, SlideSettings
 
@@ -32,3 +33,8 @@ def slide_settings(text: str) -> SlideSettings:
     if "yaw_range_deg" in fields:
         fields["yaw_range_deg"] = tuple(fields["yaw_range_deg"])
     return SlideSettings(**fields)
+
+
+def world_from(preset: str, text: str) -> WorldConfig:
+    """The named world preset with the JSON's fields replaced (e.g. ``{"wrist_spring": 300}``)."""
+    return world_preset(preset).replace(**json.loads(text))

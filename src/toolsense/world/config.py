@@ -72,6 +72,13 @@ class WorldConfig:
     # what it holds, at 10-20 m/s. Recorded demonstrations reach 3.77 rad/s at most (``toolsense
     # dataset info`` prints it), so it never binds there.
     max_joint_speed: float = 5.0
+    # A compliant wrist, as kitchen and finishing robots carry to press a tool onto a surface
+    # without precise heights: the gripper rides on a spring along the hand's axis (N/m; 0 = a
+    # rigid wrist, no such joint). Preloaded by ``wrist_preload`` N against its stop, it gives
+    # only when a tool is pushed up along its handle harder than that, by at most ``wrist_travel``.
+    wrist_spring: float = 0.0
+    wrist_preload: float = 5.0
+    wrist_travel: float = 0.02
 
     def __post_init__(self) -> None:
         """Refuse a setting the simulator cannot run with, naming the field."""
@@ -98,6 +105,12 @@ class WorldConfig:
             raise fail("noslip_iterations", "expected an integer >= 0")
         if not isinstance(self.solver, str) or self.solver not in ("PGS", "CG", "Newton"):
             raise fail("solver", "expected PGS, CG or Newton")
+        for name in ("wrist_spring", "wrist_preload", "wrist_travel"):
+            value = finite_number(getattr(self, name))
+            if value is None or value < 0:
+                raise fail(name, "expected a number >= 0")
+        if self.wrist_spring > 0 and self.wrist_travel <= 0:
+            raise fail("wrist_travel", "expected a positive travel for a compliant wrist")
         settle = finite_number(self.settle_seconds)
         if settle is None or settle < 0:
             raise fail("settle_seconds", "expected a number >= 0")

@@ -1,7 +1,8 @@
 """Inverse kinematics of the arm with mink, on a robot-only copy of the kitchen model.
 
 A separate small model keeps IK independent of how many ingredient bodies the scene holds; the
-arm's joints come first in both models, so joint vectors carry over unchanged.
+arm's joints come first in both models, so joint vectors carry over unchanged. The copy's wrist
+is rigid: with ``WorldConfig.wrist_spring`` set, plans are for the compliant wrist at its stop.
 """
 
 from __future__ import annotations

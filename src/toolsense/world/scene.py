@@ -401,7 +401,7 @@ PAD_SOLREF = (0.01, 1.0)
 PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 
 
-def _add_robot(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
+def _add_robot(spec: mujoco.MjSpec, layout: KitchenLayout, wrist: tuple[float, float, float] | None = None) -> None:
     robot_geom = (ROBOT, ITEM)
     waist = spec.worldbody.add_body(name="waist", pos=[0, 0, layout.waist_height])
     _geom(waist, mujoco.mjtGeom.mjGEOM_BOX, (0.12, 0.16, 0.2), pos=(-0.06, 0, 0.1),
@@ -443,7 +443,24 @@ def _add_robot(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
                 link.geoms[-1].fromto = [0, 0, 0, *child_offset.tolist()]
         parent = link
 
-    gripper = parent.add_body(name="gripper", pos=[0, 0, -GRIPPER_OFFSET])
+    if wrist is not None:  # (spring N/m, preload N, travel m): see ``WorldConfig.wrist_spring``
+        spring, preload, travel = wrist
+        flange = parent.add_body(name="wrist_compliance", pos=[0, 0, -GRIPPER_OFFSET])
+        flange.gravcomp = 1.0
+        slide = flange.add_joint(name="wrist_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+        slide.range = [0.0, travel]
+        slide.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        slide.stiffness = [spring, 0.0, 0.0]
+        slide.springref = -preload / spring
+        slide.damping = [2.0 * math.sqrt(spring * 0.8), 0.0, 0.0]  # about critical for the hand and a tool
+        slide.armature = 0.05
+        flange.mass = 0.05
+        flange.explicitinertial = True
+        flange.inertia = [1e-4, 1e-4, 1e-4]
+        parent, offset = flange, 0.0
+    else:
+        offset = -GRIPPER_OFFSET
+    gripper = parent.add_body(name="gripper", pos=[0, 0, offset])
     # The controller carries the robot's own weight (gravity compensation, as on the real arm);
     # the wrist sensor still reads the gripper's weight, an offset that normalisation removes.
     gripper.gravcomp = 1.0
@@ -570,7 +587,8 @@ def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: 
     spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
 
     _add_fixtures(spec, layout)
-    _add_robot(spec, layout)
+    wrist = (config.wrist_spring, config.wrist_preload, config.wrist_travel) if config.wrist_spring > 0 else None
+    _add_robot(spec, layout, wrist)
     for tool, add in (("ladle", _add_ladle), ("turner", _add_turner)):
         add(spec, rest_pose(layout, tool)[0])
     _add_spatula(spec, layout.spatula_parking)

@@ -1,0 +1,45 @@
+"""The optional compliant wrist: a preloaded spring along the hand's axis that gives only when pushed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import toolsense  # noqa: F401
+from toolsense.world import Kitchen, WorldConfigError, default_catalogue, world_preset
+
+
+def _deflection_under(kitchen: Kitchen, push: float) -> float:
+    """The slide's travel (m) after 1.5 s of ``push`` N on the gripper along the hand's axis, toward the wrist."""
+    gripper = kitchen.model.body("gripper").id
+    flange = kitchen.model.body("wrist_compliance").id
+    axis = kitchen.data.xmat[flange].reshape(3, 3)[:, 2]
+    hold = kitchen.command
+    for _ in range(15):
+        kitchen.data.xfrc_applied[gripper, :3] = push * axis
+        kitchen.step(hold)
+    kitchen.data.xfrc_applied[gripper] = 0.0
+    return float(kitchen.data.qpos[kitchen.model.joint("wrist_slide").qposadr[0]])
+
+
+def test_the_compliant_wrist_holds_below_its_preload_and_gives_above_it():
+    world = world_preset("quick").replace(render=False, stir_steps=2, wrist_spring=300.0, wrist_preload=5.0,
+                                          wrist_travel=0.02)
+    kitchen = Kitchen(default_catalogue()["rice"], 300, world)
+    kitchen.reset(0)
+    assert _deflection_under(kitchen, 3.0) < 1e-3  # below the preload: a rigid wrist
+    assert _deflection_under(kitchen, 8.0) == pytest.approx(3.0 / 300.0, abs=3e-3)  # (8 - 5) N over 300 N/m
+    assert _deflection_under(kitchen, 0.0) < 1e-3  # and back against its stop
+    rigid = Kitchen(default_catalogue()["rice"], 300, world.replace(wrist_spring=0.0))
+    assert "wrist_slide" not in [rigid.model.joint(i).name for i in range(rigid.model.njnt)]
+    rigid.reset(0)
+    kitchen.reset(0)  # at rest against its stop the hand is where a rigid wrist holds it
+    np.testing.assert_allclose(rigid.data.xpos[rigid.model.body("gripper").id],
+                               kitchen.data.xpos[kitchen.model.body("gripper").id], atol=1e-3)
+
+
+def test_a_compliant_wrist_needs_travel():
+    with pytest.raises(WorldConfigError, match="wrist_travel"):
+        world_preset("quick").replace(wrist_spring=300.0, wrist_travel=0.0)
+    with pytest.raises(WorldConfigError, match="wrist_spring"):
+        world_preset("quick").replace(wrist_spring=-1.0)
