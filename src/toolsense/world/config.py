@@ -79,6 +79,10 @@ class WorldConfig:
     wrist_spring: float = 0.0
     wrist_preload: float = 5.0
     wrist_travel: float = 0.02
+    # A flexible turner: its blade bends at the neck with this stiffness (N m/rad; 0 = rigid), as
+    # a spring-steel one does. Measured, it gets under fewer blocks than the rigid blade (README,
+    # "Demonstrations and the dataset"); the compliant wrist likewise, for the ladle.
+    turner_flex: float = 0.0
 
     def __post_init__(self) -> None:
         """Refuse a setting the simulator cannot run with, naming the field."""
@@ -105,7 +109,7 @@ class WorldConfig:
             raise fail("noslip_iterations", "expected an integer >= 0")
         if not isinstance(self.solver, str) or self.solver not in ("PGS", "CG", "Newton"):
             raise fail("solver", "expected PGS, CG or Newton")
-        for name in ("wrist_spring", "wrist_preload", "wrist_travel"):
+        for name in ("wrist_spring", "wrist_preload", "wrist_travel", "turner_flex"):
             value = finite_number(getattr(self, name))
             if value is None or value < 0:
                 raise fail(name, "expected a number >= 0")

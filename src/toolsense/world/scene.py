@@ -281,22 +281,34 @@ def turner_blade_centre() -> np.ndarray:
     return TURNER_BLADE_START + along * TURNER_BLADE[0] / 2
 
 
-def _add_turner(spec: mujoco.MjSpec, pos) -> None:
-    body = _tool_body(spec, "turner", pos)
+def _add_turner(spec: mujoco.MjSpec, pos, flex: float = 0.0) -> None:
+    """The slotted turner; ``flex`` > 0 (N m/rad): its blade bends at the neck, as spring steel
+    does (``WorldConfig.turner_flex``)."""
+    handle = _tool_body(spec, "turner", pos)
     rgba = (0.2, 0.2, 0.22, 1)
-    _handle(body, "turner", TOOL_HANDLE_BELOW_GRIP, rgba, mass=0.03)
+    _handle(handle, "turner", TOOL_HANDLE_BELOW_GRIP, rgba, mass=0.03)
     along, normal = turner_blade_axes()
+    body, origin = handle, np.zeros(3)
+    if flex > 0:
+        origin = TURNER_BLADE_START
+        body = handle.add_body(name="turner_blade", pos=list(origin))
+        neck = body.add_joint(name="turner_neck_bend", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1.0, 0.0, 0.0])
+        neck.stiffness = [flex, 0.0, 0.0]
+        neck.damping = [0.02 * flex, 0.0, 0.0]
+        neck.range = [-0.5, 0.5]
+        neck.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        neck.armature = 1e-4
     length, width = TURNER_BLADE
     slat_width = (width - (TURNER_SLATS - 1) * TURNER_SLOT_WIDTH) / TURNER_SLATS
     across = np.array([1.0, 0.0, 0.0])
     slat_quat = mat_to_quat(np.column_stack([along, np.cross(normal, along), normal]))  # slat x along, z normal
     for k in range(TURNER_SLATS):
         x = -width / 2 + slat_width / 2 + k * (slat_width + TURNER_SLOT_WIDTH)
-        centre = TURNER_BLADE_START + along * (length / 2) + across * x
+        centre = TURNER_BLADE_START + along * (length / 2) + across * x - origin
         _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (length / 2, slat_width / 2, TURNER_BLADE_HALF_THICKNESS), pos=centre, quat=slat_quat,
               rgba=rgba, group=ITEM_GROUP, name=f"turner_slat{k}", mass=0.008, friction=(0.5, 0.005, 0.0001))
     # the crossbar joining the slats to the handle
-    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=TURNER_BLADE_START + along * 0.006,
+    _geom(body, mujoco.mjtGeom.mjGEOM_BOX, (0.006, width / 2, 0.0015), pos=TURNER_BLADE_START + along * 0.006 - origin,
           quat=slat_quat, rgba=rgba, group=ITEM_GROUP, name="turner_neck", mass=0.01)
 
 
@@ -589,8 +601,8 @@ def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: 
     _add_fixtures(spec, layout)
     wrist = (config.wrist_spring, config.wrist_preload, config.wrist_travel) if config.wrist_spring > 0 else None
     _add_robot(spec, layout, wrist)
-    for tool, add in (("ladle", _add_ladle), ("turner", _add_turner)):
-        add(spec, rest_pose(layout, tool)[0])
+    _add_ladle(spec, rest_pose(layout, "ladle")[0])
+    _add_turner(spec, rest_pose(layout, "turner")[0], config.turner_flex)
     _add_spatula(spec, layout.spatula_parking)
     _add_ingredient(spec, ingredient, count, config)
     return spec

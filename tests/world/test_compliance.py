@@ -1,4 +1,5 @@
-"""The optional compliant wrist: a preloaded spring along the hand's axis that gives only when pushed."""
+"""The optional compliances: a wrist on a preloaded spring that gives only when pushed, a turner
+whose blade bends at the neck."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pytest
 
 import toolsense  # noqa: F401
 from toolsense.world import Kitchen, WorldConfigError, default_catalogue, world_preset
+from toolsense.world.scene import turner_blade_axes
 
 
 def _deflection_under(kitchen: Kitchen, push: float) -> float:
@@ -43,3 +45,24 @@ def test_a_compliant_wrist_needs_travel():
         world_preset("quick").replace(wrist_spring=300.0, wrist_travel=0.0)
     with pytest.raises(WorldConfigError, match="wrist_spring"):
         world_preset("quick").replace(wrist_spring=-1.0)
+
+
+def test_the_flexible_turner_bends_at_its_neck():
+    world = world_preset("quick").replace(render=False, stir_steps=2, turner_flex=1.0)
+    kitchen = Kitchen(default_catalogue()["bacon"], 1, world)
+    kitchen.reset(0)  # the turner hangs on the rack
+    blade = kitchen.model.body("turner_blade").id
+    bend = kitchen.model.joint("turner_neck_bend").qposadr[0]
+    hold = kitchen.command
+    for _ in range(3):
+        kitchen.step(hold)
+    resting = float(kitchen.data.qpos[bend])
+    _, rotation = kitchen.tool_pose("turner")
+    normal = rotation @ turner_blade_axes()[1]
+    for _ in range(10):  # 2 N across the blade at its middle, about 2 cm from the neck: 0.04 N m
+        kitchen.data.xfrc_applied[blade, :3] = 2.0 * normal
+        kitchen.step(hold)
+    kitchen.data.xfrc_applied[blade] = 0.0
+    assert 0.02 < abs(float(kitchen.data.qpos[bend]) - resting) < 0.06  # about 0.04 N m over 1 N m/rad
+    rigid = Kitchen(default_catalogue()["bacon"], 1, world.replace(turner_flex=0.0))
+    assert "turner_neck_bend" not in [rigid.model.joint(i).name for i in range(rigid.model.njnt)]
