@@ -142,7 +142,8 @@ class SlideSettings:
     directions did not make the slide easier to learn here.
 
     ``press``: the blade aimed 2 mm below the bottom; aimed deeper, so that a policy's error
-    lifting the arm would still leave it on the bottom, it jams instead of sliding: over bacon,
+    lifting the arm would still leave it on the bottom, the stiff arm presses it hard onto the
+    bottom and fewer blocks get on: over bacon,
     corn and bread at 1 and 2 blocks, 3 seeds, executed with a smooth joint error of 0, 0.01 and
     0.025 rad (``benchmarks/demo_success.py --variants correct --ingredients bacon,corn,bread
     --joint-error E --slide '{"press": P}'``) it served 15, 9 and 1 of 18 at 2 mm, 3, 3 and 0 at
@@ -153,8 +154,8 @@ class SlideSettings:
     wall meets the blade's corners: over the six blocks at both amounts, 3 seeds
     (``--ingredients "bacon,corn,bread,plain bread,croissant,tofu" --slide '{"yaw_cost": C}'``),
     30 of 36 served at 0.0005 m/rad, 27 at 0.01, 25 at 0.03. ``from_wall``: the same run with
-    ``'{"from_wall": true}'`` serves 19 of 36 (corn 0 of 6): pushed across the pot, a block turns
-    and jams against the wall instead of riding onto the blade.
+    ``'{"from_wall": true}'`` serves 19 of 36 (corn 0 of 6): a block pushed across the pot gets on
+    the blade less often than one the blade starts just short of.
     """
 
     yaw_range_deg: tuple[float, float] = (-120.0, 180.0)
