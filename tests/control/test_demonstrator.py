@@ -23,19 +23,13 @@ def world():
     return world_preset("quick").replace(render=False, stir_steps=2)
 
 
-def _after_gap(kitchen: Kitchen, seed: int) -> None:
-    kitchen.reset(seed)
-    kitchen.stir()
-    kitchen.remove_spatula()
-
-
 def test_choices_follow_the_ingredient(catalogue, world):
     rice = Kitchen(catalogue["rice"], 600, world)
     bran = Kitchen(catalogue["roasted bran"], 600, world)
     tofu = Kitchen(catalogue["tofu"], 1, world)
     assert grip_for(rice) > grip_for(bran)  # heavier load, harder grip
     for kitchen in (rice, tofu):
-        _after_gap(kitchen, 0)
+        kitchen.perception_part(0)
     actions, ladle = Demonstrator(np.random.default_rng(0)).plan(rice)
     assert actions.shape == (world.motion_steps, 8) and np.all(np.isfinite(actions))
     _, turner = Demonstrator(np.random.default_rng(0)).plan(tofu)
@@ -61,7 +55,7 @@ def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, wo
     from toolsense.world.scripted import SlideSettings
 
     bread = Kitchen(catalogue["bread"], 1, world)
-    _after_gap(bread, 3)
+    bread.perception_part(3)
     block = bread.ingredient_positions()[0, :2]
     for settings in (SlideSettings(), SlideSettings(yaw_cost=1.0)):
         target, start, end, yaw = block_slide(bread, np.random.default_rng(0), slide=settings)

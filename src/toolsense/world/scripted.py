@@ -143,9 +143,8 @@ class SlideSettings:
 
     ``press``: the blade aimed 2 mm below the bottom; aimed deeper, so that a policy's error
     lifting the arm would still leave it on the bottom, the stiff arm presses it hard onto the
-    bottom and fewer blocks get on: over bacon,
-    corn and bread at 1 and 2 blocks, 3 seeds, executed with a smooth joint error of 0, 0.01 and
-    0.025 rad (``benchmarks/demo_success.py --variants correct --ingredients bacon,corn,bread
+    bottom and fewer blocks get on: over bacon, corn and bread at 1 and 2 blocks, 3 seeds,
+    executed with a smooth joint error of 0, 0.01 and 0.025 rad (``benchmarks/demo_success.py --variants correct --ingredients bacon,corn,bread
     --joint-error E --slide '{"press": P}'``) it served 15, 9 and 1 of 18 at 2 mm, 3, 3 and 0 at
     8 mm, 4, 6 and 2 at 15 mm. ``yaw_cost``: how much room behind the block a direction nearer +y
     is worth. A block lying near the pot's centre fits nearly as well either way, so the tiny
