@@ -31,15 +31,6 @@ from toolsense.control.closed_loop import ClosedLoop  # noqa: E402
 from toolsense.control.demonstrator import Demonstrator  # noqa: E402
 from toolsense.model import load_model  # noqa: E402
 from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
-from toolsense.world.kinematics import ArmIK  # noqa: E402
-from toolsense.world.scene import working_point  # noqa: E402
-
-
-def working_points(ik: ArmIK, actions: np.ndarray, tool: str) -> np.ndarray:
-    """(steps, 3) world positions of ``tool``'s working point if held at the commanded joints."""
-    offset = working_point(tool)
-    poses = [ik.forward(a[:6]) for a in actions]
-    return np.array([pose.position + pose.rotation @ offset for pose in poses])
 
 
 def best_lag(ours: np.ndarray, theirs: np.ndarray, window: slice, most: int = 15) -> tuple[int, float]:
@@ -75,7 +66,6 @@ def main() -> None:
         tool = ingredient.best_tool
         kitchen = Kitchen(ingredient, amount, world)
         planner = Kitchen(ingredient, amount, world.replace(render=False))
-        rim = planner.layout.pot_bottom_z + planner.layout.pot_height
         model_paths, demo_paths = [], []
         for seed in range(args.seeds):
             record = loop.run(kitchen, seed, keep_arrays=True)
@@ -83,10 +73,9 @@ def main() -> None:
             demonstrator = Demonstrator(np.random.default_rng(seed))
             plan, _ = demonstrator.plan(planner)
             ik = demonstrator.ik(planner)
-            ours = working_points(ik, record.arrays["command"], tool)
-            theirs = working_points(ik, plan, tool)
-            horizontal = np.linalg.norm(theirs[:, :2] - np.array(planner.layout.pot_center), axis=1)
-            inside = np.flatnonzero((theirs[:, 2] < rim + 0.02) & (horizontal < planner.layout.pot_radius))
+            ours = ik.working_points(record.arrays["command"], tool)
+            theirs = ik.working_points(plan, tool)
+            inside = np.flatnonzero(planner.layout.inside_pot(theirs))
             window = slice(int(inside[0]), int(inside[-1]) + 1)
             distance = 1000 * np.linalg.norm(ours[window] - theirs[window], axis=1)
             lag, lagged = best_lag(ours, theirs, window)

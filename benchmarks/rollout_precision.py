@@ -7,7 +7,9 @@ recorded observations, mixed with the network's own predictions at the feedback 
 generation rate by default, as in the closed loop), and the predicted joint angles of the motion
 part are turned into grip-point positions (forward kinematics) and compared with the recorded
 ones. Prints median and maximum distance, the mean joint-angle error and the mean grip-strength
-error per sequence, and over all. Taking a tool off its rack fork needs a few millimetres; a
+error per sequence, and over all; and over the steps where the demonstration's tool works in the
+pot (the sequence's focus steps), the median distance of the tool's working point and its mean
+height above the demonstration's (positive: the network's tool runs higher). Taking a tool off its rack fork needs a few millimetres; a
 ladle's sweep through a 300 ml bed about a centimetre (``benchmarks/demo_success.py
 --joint-error`` shows how the demonstrator's own plans fare with a given joint error).
 """
@@ -20,6 +22,7 @@ import numpy as np
 import torch
 
 import toolsense  # noqa: F401
+from toolsense.data.episodes import list_episodes, read_episode
 from toolsense.experiments.datasets import load_sequences
 from toolsense.model import load_model
 from toolsense.world.kinematics import ArmIK
@@ -38,9 +41,11 @@ def main() -> None:
     rate = model.config.model.mtrnn.feedback_rate_generation if args.rate is None else args.rate
     cae = model.config.model.cae
     sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source)
+    tools = [read_episode(path, images=False).meta.demonstrator.get("tool") for path in list_episodes(args.data)]
     ik = ArmIK(KitchenLayout())
     table = model.initial_slow_states()
-    medians, grips, joint_errors = [], [], []
+    medians, grips, joint_errors, heights = [], [], [], []
+    by_pair: dict[tuple[str, float], list[tuple[float, float]]] = {}
     print(f"feedback rate {rate}; grip-point error over the motion part (mm), joint-angle error (rad), "
           "grip-strength error (N)")
     for index, sequence in enumerate(sequences):
@@ -58,10 +63,25 @@ def main() -> None:
         medians.append(np.median(errors))
         grips.append(grip)
         joint_errors.append(joint)
+        in_pot = ""
+        if sequence.focus is not None and sequence.focus.any():
+            steps = np.flatnonzero(sequence.focus)  # datum t is predicted at row t - 1
+            offsets = (ik.working_points(ours["motor"][steps - 1], tools[index])
+                       - ik.working_points(recorded["motor"][steps], tools[index]))
+            heights.append(1000 * offsets[:, 2].mean())
+            by_pair.setdefault((sequence.ingredient, sequence.amount), []).append(
+                (1000 * np.median(np.linalg.norm(offsets, axis=1)), heights[-1]))
+            in_pot = (f"  in pot ({len(steps)} steps): median {1000 * np.median(np.linalg.norm(offsets, axis=1)):5.1f}"
+                      f"  height {heights[-1]:+5.1f}")
         print(f"{model.latent_codes[index].name:>20}: median {1000 * np.median(errors):5.1f}  "
-              f"max {1000 * errors.max():5.1f}  joints {joint:.4f}  grip {grip:4.1f}")
+              f"max {1000 * errors.max():5.1f}  joints {joint:.4f}  grip {grip:4.1f}{in_pot}")
+    for (ingredient, amount), values in by_pair.items():
+        distances, pair_heights = zip(*values)
+        print(f"{ingredient:>14} {amount:g}: tool in the pot, median distance {np.mean(distances):5.1f} mm, "
+              f"height {np.mean(pair_heights):+5.1f} mm (mean of {len(values)})")
     print(f"all {len(sequences)}: median of medians {1000 * np.median(medians):.1f} mm, "
-          f"mean joint error {np.mean(joint_errors):.4f} rad, mean grip error {np.mean(grips):.1f} N")
+          f"mean joint error {np.mean(joint_errors):.4f} rad, mean grip error {np.mean(grips):.1f} N"
+          + (f", tool height in the pot {np.mean(heights):+.1f} mm (mean)" if heights else ""))
 
 
 if __name__ == "__main__":

@@ -147,6 +147,9 @@ def train(
         None, help="anneal the MTRNN learning rate along a half cosine to this (default: the preset's, constant)"),
     mtrnn_motor_weight: Optional[float] = typer.Option(
         None, help="weight of the motor and grip errors in Eq. 5 (default: the preset's, 1)"),
+    mtrnn_focus_weight: Optional[float] = typer.Option(
+        None, help="weight of Eq. 5's errors while the demonstration's tool works in the pot (default: the "
+                   "preset's, 1)"),
     start_from: Optional[Path] = typer.Option(
         None, help="a finished model on the same data to continue: its CAE is kept, its MTRNN and Cs(0) go on "
                    "training for --mtrnn-epochs more epochs"),
@@ -162,7 +165,8 @@ def train(
 
         config = model_preset(preset, Modalities.parse(modalities))
         overrides = {"mtrnn_epochs": mtrnn_epochs, "mtrnn_learning_rate": mtrnn_learning_rate,
-                     "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight}
+                     "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
+                     "mtrnn_focus_weight": mtrnn_focus_weight}
         config = dataclasses.replace(config, train=dataclasses.replace(
             config.train, **{name: value for name, value in overrides.items() if value is not None}))
         if motor_source is not None:

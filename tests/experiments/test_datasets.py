@@ -9,8 +9,11 @@ import toolsense  # noqa: F401
 from tiny_model import still
 from toolsense.data.episodes import read_episode, write_episode
 from toolsense.data.recording import record_episode
-from toolsense.experiments.datasets import load_sequences
+from toolsense.experiments.datasets import load_sequences, work_in_pot
 from toolsense.world import Kitchen, default_catalogue, world_preset
+from toolsense.world.kinematics import ArmIK, Pose
+from toolsense.world.scene import LEVEL_TILT, KitchenLayout
+from toolsense.world.scripted import ladle_scoop
 
 
 def test_the_motor_values_follow_the_motor_source(tmp_path):
@@ -26,3 +29,30 @@ def test_the_motor_values_follow_the_motor_source(tmp_path):
     np.testing.assert_array_equal(commanded.force, measured.force)
     with pytest.raises(ValueError, match="motor_source"):
         load_sequences(tmp_path, world.image_height, world.image_width, "planned")
+
+
+def test_focus_marks_the_motion_steps_that_put_the_tool_to_work_in_the_pot():
+    layout = KitchenLayout()
+    ik = ArmIK(layout)
+    sweep = ladle_scoop(layout, 35.0, layout.pot_center[0], LEVEL_TILT["ladle"])[1].pose  # cup on the pot's bottom
+    above = Pose(sweep.position + np.array([0.0, 0.0, 0.15]), sweep.rotation)  # cup high above the rim
+    q_in = ik.solve(sweep, np.zeros(6))
+    q_up = ik.solve_near(above, q_in)
+    cup_in, cup_up = ik.working_points(np.stack([q_in, q_up]), "ladle")
+    assert layout.inside_pot(cup_in[None])[0] and not layout.inside_pot(cup_up[None])[0]
+    commands = np.stack([q_in, q_in, q_up, q_in, q_up])
+    np.testing.assert_array_equal(work_in_pot(ik, commands, "ladle", stir_steps=2),
+                                  [False, False, False, True, False])  # the stirring is never focus
+
+
+def test_sequences_get_focus_only_from_episodes_that_name_their_tool(tmp_path):
+    world = world_preset("tiny").replace(stir_steps=10, motion_steps=4)
+    bread = Kitchen(default_catalogue()["bread"], 1, world)
+    unnamed, _ = record_episode(bread, seed=0, planner=still)
+    named, _ = record_episode(bread, seed=0, planner=lambda kitchen: (still(kitchen)[0], {"tool": "turner"}))
+    write_episode(tmp_path / "bread_1_rep0.h5", unnamed)
+    write_episode(tmp_path / "bread_1_rep1.h5", named)
+    first, second = load_sequences(tmp_path, world.image_height, world.image_width)
+    assert first.focus is None
+    assert second.focus.dtype == np.bool_ and second.focus.shape == (14,)
+    assert not second.focus.any()  # held still at the stirring pose, a turner's blade would be 12 cm above the rim

@@ -114,6 +114,7 @@ def test_a_file_written_before_the_later_fields_takes_their_defaults() -> None:
         del document["train"][name]
     train = RunConfig.from_dict(document).train
     assert train.mtrnn_final_learning_rate is None and train.mtrnn_motor_weight == 1.0
+    assert train.mtrnn_focus_weight == 1.0
 
 
 def test_with_modalities_changes_only_the_modalities() -> None:

@@ -84,6 +84,23 @@ def test_rollout_equals_a_loop_of_steps(alpha: float) -> None:
         io_input = mix_feedback(model.prediction(internal), targets[:, t + 1], alpha)
 
 
+def test_a_step_weight_scales_the_error_of_predicting_that_datum() -> None:
+    model = make_model()
+    targets, initial_slow = make_data(3, 12)
+    io_weights = torch.tensor([1.0, 0.0, 2.0, 0.5, 1.0], dtype=torch.float64)
+    predictions = model.rollout(initial_slow, targets, 0.8).predictions  # [:, t] predicts datum t + 1
+    for step in (1, 6, 11):
+        only = torch.zeros(3, 12, dtype=torch.float64)
+        only[:, step] = torch.tensor([1.0, 3.0, 0.5], dtype=torch.float64)
+        expected = ((predictions[:, step - 1] - targets[:, step]) ** 2 * io_weights).sum(dim=1) * only[:, step]
+        torch.testing.assert_close(model.sequence_losses(initial_slow, targets, 0.8, io_weights, only), expected)
+    whole = model.sequence_losses(initial_slow, targets, 0.8, io_weights)
+    torch.testing.assert_close(model.sequence_losses(initial_slow, targets, 0.8, io_weights,
+                                                     torch.ones(3, 12, dtype=torch.float64)), whole)
+    with pytest.raises(ValueError, match="step_weights"):
+        model.sequence_losses(initial_slow, targets, 0.8, io_weights, torch.ones(3, 11, dtype=torch.float64))
+
+
 def test_closed_loop_rollout_needs_only_the_first_datum() -> None:
     model = make_model()
     targets, initial_slow = make_data(2, 9)
@@ -96,17 +113,21 @@ def test_closed_loop_rollout_needs_only_the_first_datum() -> None:
 
 @pytest.mark.parametrize("alpha", [0.0, 0.8, 0.9, 1.0])
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
-def test_hand_written_bptt_equals_autograd(alpha: float, dtype: torch.dtype) -> None:
+@pytest.mark.parametrize("per_step", [False, True])
+def test_hand_written_bptt_equals_autograd(alpha: float, dtype: torch.dtype, per_step: bool) -> None:
     model = make_model(dtype=dtype)
     targets, initial_slow = make_data(4, 30, dtype=dtype)
     initial_slow.requires_grad_(True)
     io_weights = torch.tensor([1.0, 0.0, 2.0, 0.5, 1.0], dtype=dtype)
+    step_weights = (1.0 + 9.0 * (torch.arange(30) % 7 < 2).to(dtype)).expand(4, 30).clone() if per_step else None
+    if per_step:
+        step_weights[1] = 0.5
     upstream = torch.tensor([1.0, 0.5, 2.0, 0.0], dtype=dtype)  # per-sequence loss weights
     parameters = [model.weight, model.bias, initial_slow]
 
-    fast = model.sequence_losses(initial_slow, targets, alpha, io_weights)
+    fast = model.sequence_losses(initial_slow, targets, alpha, io_weights, step_weights)
     fast_grads = torch.autograd.grad((fast * upstream).sum(), parameters)
-    eager = sequence_losses_eager(model, initial_slow, targets, alpha, io_weights)
+    eager = sequence_losses_eager(model, initial_slow, targets, alpha, io_weights, step_weights)
     eager_grads = torch.autograd.grad((eager * upstream).sum(), parameters)
 
     tolerance = dict(rtol=1e-10, atol=1e-10) if dtype == torch.float64 else dict(rtol=1e-4,

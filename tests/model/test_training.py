@@ -12,7 +12,7 @@ from toolsense.model.checkpoint import load_model
 from toolsense.model.config import Modalities, preset
 from toolsense.model.sequences import SequenceFormatError
 from toolsense.model.training import (ProgressEvent, TrainingStateError, annealed_learning_rate,
-                                      motor_loss_weights, rich_progress, train_model)
+                                      focus_step_weights, motor_loss_weights, rich_progress, train_model)
 
 
 class _Interrupt(Exception):
@@ -175,6 +175,32 @@ def test_weighting_the_motor_error_makes_the_motor_prediction_closer(tmp_path, m
         return float(((predictions[:, :steps] - targets[:, 1:steps + 1])[..., motor] ** 2).mean())
 
     assert motor_error(10.0) < motor_error(1.0)
+
+
+def test_weighting_the_focus_steps_makes_the_prediction_there_closer(tmp_path, make_sequences) -> None:
+    base = preset("tiny")
+    focus = np.zeros(24, dtype=bool)
+    focus[14:20] = True
+    sequences = [dataclasses.replace(s, focus=focus) for s in make_sequences(base.model.cae, per_family=2, length=24)]
+    with_weight = dataclasses.replace(base.train, mtrnn_focus_weight=10.0)
+    weights = focus_step_weights(sequences, with_weight)
+    assert weights.shape == (4, 24) and set(weights[:, 14:20].flatten().tolist()) == {10.0}
+    assert set(weights[:, :14].flatten().tolist()) | set(weights[:, 20:].flatten().tolist()) == {1.0}
+    assert focus_step_weights(sequences, base.train) is None  # 1: every step alike, as published
+
+    def focus_error(focus_weight: float) -> float:
+        config = dataclasses.replace(base, train=dataclasses.replace(base.train, mtrnn_focus_weight=focus_weight))
+        model = train_model(sequences, config, tmp_path / f"focus_{focus_weight}")
+        targets = torch.as_tensor(np.stack([model.io_matrix(s) for s in sequences]))
+        predictions = model.rollout(model.initial_slow_states(), targets, 1.0).predictions  # [:, t]: datum t + 1
+        return float(((predictions[:, 13:19] - targets[:, 14:20]) ** 2).mean())
+
+    assert focus_error(10.0) < focus_error(1.0)
+    unmarked = [sequences[0], dataclasses.replace(sequences[2], focus=None)]
+    with pytest.raises(SequenceFormatError, match=rf"sequence {unmarked[1].name}\.focus: train\.mtrnn_focus_weight is 10"):
+        train_model(unmarked, dataclasses.replace(base, train=with_weight), tmp_path / "unmarked")
+    with pytest.raises(SequenceFormatError, match=r"\.focus: expected bool \(24,\)"):
+        train_model([dataclasses.replace(sequences[0], focus=focus[:20])], base, tmp_path / "short")
 
 
 def test_an_input_set_without_images_trains_no_cae(tmp_path, make_sequences) -> None:

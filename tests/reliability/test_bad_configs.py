@@ -139,7 +139,7 @@ def _check_usable_run(config: RunConfig) -> None:
     assert all(isinstance(c, int) and c >= 1 for c in cae.channels)
     for value in (cae.pixel_scale, mtrnn.io_tau, mtrnn.fast_tau, mtrnn.slow_tau,
                   train.cae_learning_rate, train.mtrnn_learning_rate, train.mtrnn_gradient_clip,
-                  train.checkpoint_every_s, train.mtrnn_motor_weight):
+                  train.checkpoint_every_s, train.mtrnn_motor_weight, train.mtrnn_focus_weight):
         assert isinstance(value, (int, float)) and math.isfinite(value)
     final = train.mtrnn_final_learning_rate
     assert final is None or (isinstance(final, (int, float)) and not isinstance(final, bool)

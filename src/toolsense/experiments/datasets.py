@@ -10,6 +10,8 @@ from ..data.episodes import DatasetError, list_episodes, read_episode
 from ..data.images import ImageSizeError, fit_image_size
 from ..model.config import MOTOR_SOURCES
 from ..model.sequences import SequenceArrays
+from ..world.kinematics import ArmIK
+from ..world.scene import TOOLS, KitchenLayout
 
 
 def load_sequences(folder: str | Path, image_height: int, image_width: int,
@@ -17,7 +19,9 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
     """Every valid episode in ``folder`` as a SequenceArrays; the first invalid file stops it.
 
     ``motor_source`` (``ModelConfig.motor_source``): the motor values are the recorded commands
-    (6 joint targets and the gripper opening) or the measured joint angles and opening.
+    (6 joint targets and the gripper opening) or the measured joint angles and opening. Each
+    sequence's ``focus`` marks the motion steps where the tool the episode's demonstrator took
+    works in the pot (`work_in_pot`); episodes that do not name their tool get none.
     """
     if motor_source not in MOTOR_SOURCES:
         raise ValueError(f"motor_source: expected one of {', '.join(MOTOR_SOURCES)}, got {motor_source!r}")
@@ -25,6 +29,7 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
     if not paths:
         raise DatasetError(f"{folder}: no episodes (*.h5)")
     sequences = []
+    ik = None
     for path in paths:
         episode = read_episode(path)
         obs = episode.obs
@@ -32,14 +37,29 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
             image = fit_image_size(obs["image"], image_height, image_width, f"{path}: field 'obs/image'")
         except ImageSizeError as error:
             raise DatasetError(str(error)) from None
+        tool = episode.meta.demonstrator.get("tool")
+        focus = None
+        if tool in TOOLS:
+            ik = ik or ArmIK(KitchenLayout())
+            focus = work_in_pot(ik, episode.command, tool, episode.meta.stir_steps)
         sequences.append(SequenceArrays(
             image=image,
             joints=(episode.command[:, :7] if motor_source == "command" else obs["joints"]).astype(np.float32),
             grip=obs["grip"].astype(np.float32),
             force=obs["force"].astype(np.float32), tactile=obs["tactile"].astype(np.float32),
             ingredient=episode.meta.ingredient, amount=float(episode.meta.amount), name=path.stem,
+            focus=focus,
         ))
     lengths = {s.length for s in sequences}
     if len(lengths) > 1:
         raise DatasetError(f"{folder}: episodes differ in length ({sorted(lengths)}); train on one preset's data")
     return sequences
+
+
+def work_in_pot(ik: ArmIK, commands: np.ndarray, tool: str, stir_steps: int) -> np.ndarray:
+    """(T,) bool: the motion steps (from ``stir_steps`` on) whose commanded joints put ``tool``'s
+    working point in the pot, as if held the way the rack presents it: where a centimetre
+    decides whether the tool gets under the ingredient (``TrainConfig.mtrnn_focus_weight``)."""
+    focus = np.zeros(len(commands), dtype=bool)
+    focus[stir_steps:] = ik.layout.inside_pot(ik.working_points(commands[stir_steps:], tool))
+    return focus

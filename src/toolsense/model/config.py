@@ -276,6 +276,11 @@ class TrainConfig:
     published). ``mtrnn_motor_weight`` scales the squared error of the motor and grip dimensions
     in Eq. 5 (1: every dimension alike, as published): the noisy contact sensors otherwise take
     most of the loss, while the commands are what the robot executes.
+    ``mtrnn_focus_weight`` scales the squared error of every dimension at the steps a sequence
+    marks as its focus (``SequenceArrays.focus``; 1: every step alike, as published). In the
+    kitchen these are the steps where the demonstration's tool works in the pot, a tenth or
+    less of the 434 for the ladle, where a centimetre decides whether grains come up; with equal
+    weights the network's commands there run higher than the demonstrations at 300 ml.
     ``device`` "auto" picks CUDA when present. ``checkpoint_every_s`` is the wall time between
     resumable checkpoints (0: after every epoch); resuming reproduces an uninterrupted run exactly.
     """
@@ -294,6 +299,7 @@ class TrainConfig:
     mtrnn_epochs: int = 1000
     mtrnn_final_learning_rate: float | None = None
     mtrnn_motor_weight: float = 1.0
+    mtrnn_focus_weight: float = 1.0
     checkpoint_every_s: float = 30.0
 
     def __post_init__(self) -> None:
@@ -314,6 +320,7 @@ class TrainConfig:
             _number("train.mtrnn_final_learning_rate", self.mtrnn_final_learning_rate, 0.0,
                     self.mtrnn_learning_rate)
         _number("train.mtrnn_motor_weight", self.mtrnn_motor_weight, 0.0, low_open=True)
+        _number("train.mtrnn_focus_weight", self.mtrnn_focus_weight, 0.0, low_open=True)
         for name in ("cae_epochs", "cae_batch_size", "cae_frame_stride", "mtrnn_epochs"):
             _positive_int(f"train.{name}", getattr(self, name))
         _number("train.checkpoint_every_s", self.checkpoint_every_s, 0.0)
@@ -357,7 +364,7 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 
 
 # Fields added after models were first saved; their defaults reproduce the earlier behaviour.
-LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight"})
+LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight"})
 
 
 def config_from_dict(cls: type, data: Any, path: str = "") -> Any:

@@ -114,14 +114,15 @@ class MTRNN(nn.Module):
         return Rollout(internal=internal, predictions=predictions)
 
     def sequence_losses(self, initial_slow_state: Tensor, targets: Tensor, feedback_rate: float,
-                        io_weights: Tensor | None = None) -> Tensor:
+                        io_weights: Tensor | None = None, step_weights: Tensor | None = None) -> Tensor:
         """Eq. 5 per sequence, (B,), with the hand-written BPTT as its backward pass.
 
         ``io_weights`` (io,) scales each IO dimension's squared error (1 for all by default;
-        a 0/1 mask of the sensor dimensions gives Eq. 8).
+        a 0/1 mask of the sensor dimensions gives Eq. 8). ``step_weights`` (B, L) scales the
+        error of predicting datum t of each sequence (index 0, never predicted, is unused).
         """
         return sequence_losses(self.weight, self.bias, self.time_constants, initial_slow_state,
-                               targets, feedback_rate, io_weights, scratch=self._scratch)
+                               targets, feedback_rate, io_weights, step_weights, scratch=self._scratch)
 
     def perception_losses(self, candidate_slow_states: Tensor, observations: Tensor,
                           sensor_indices: tuple[int, ...] | Tensor,
@@ -166,37 +167,50 @@ def mix_feedback(prediction: Tensor, observation: Tensor, feedback_rate: float) 
 
 def sequence_losses(weight: Tensor, bias: Tensor, time_constants: Tensor,
                     initial_slow_state: Tensor, targets: Tensor, feedback_rate: float,
-                    io_weights: Tensor | None = None, *,
+                    io_weights: Tensor | None = None, step_weights: Tensor | None = None, *,
                     scratch: _ScratchPool | None = None) -> Tensor:
     """Eq. 5 per sequence (B,) as a function of the parameters; backward is the hand-written BPTT.
 
     ``targets`` (B, L, io) are data, not differentiated. Gradients flow to ``weight``, ``bias``
-    and ``initial_slow_state`` (B, slow), each only when it requires them.
+    and ``initial_slow_state`` (B, slow), each only when it requires them. ``io_weights`` (io,)
+    and ``step_weights`` (B, L) scale the squared errors as in `MTRNN.sequence_losses`.
     """
-    weights = _io_weights(io_weights, targets)
+    weights = _error_weights(io_weights, step_weights, targets)
     return _SequenceLoss.apply(weight, bias, initial_slow_state, targets, time_constants,
                                float(feedback_rate), weights, scratch or _ScratchPool())
 
 
 def sequence_losses_eager(model: MTRNN, initial_slow_state: Tensor, targets: Tensor,
-                          feedback_rate: float, io_weights: Tensor | None = None) -> Tensor:
+                          feedback_rate: float, io_weights: Tensor | None = None,
+                          step_weights: Tensor | None = None) -> Tensor:
     """Eq. 5 per sequence by a plain Python loop over `MTRNN.step` under autograd (reference)."""
-    weights = _io_weights(io_weights, targets)
+    batch, length, io = targets.shape
+    weights = _error_weights(io_weights, step_weights, targets).expand(length - 1, io, batch)
     internal = model.initial_state(initial_slow_state)
     io_input = targets[:, 0]
     losses = targets.new_zeros(targets.shape[0])
     for t in range(targets.shape[1] - 1):
         internal = model.step(internal, io_input)
         prediction = model.prediction(internal)
-        losses = losses + ((prediction - targets[:, t + 1]) ** 2 * weights).sum(dim=1)
+        losses = losses + ((prediction - targets[:, t + 1]) ** 2 * weights[t].T).sum(dim=1)
         io_input = mix_feedback(prediction, targets[:, t + 1], feedback_rate)
     return losses
 
 
-def _io_weights(io_weights: Tensor | None, targets: Tensor) -> Tensor:
-    if io_weights is None:
-        return targets.new_ones(targets.shape[-1])
-    return io_weights.to(dtype=targets.dtype, device=targets.device)
+def _error_weights(io_weights: Tensor | None, step_weights: Tensor | None, targets: Tensor) -> Tensor:
+    """The weight of each squared error, broadcastable to (L - 1, io, B): the residual's layout."""
+    batch, length, io = targets.shape
+    weights = targets.new_ones(io) if io_weights is None else io_weights.to(dtype=targets.dtype,
+                                                                           device=targets.device)
+    if weights.shape != (io,):
+        raise ValueError(f"io_weights: expected shape ({io},), got {tuple(weights.shape)}")
+    weights = weights[None, :, None]
+    if step_weights is None:
+        return weights
+    if step_weights.shape != (batch, length):
+        raise ValueError(f"step_weights: expected shape ({batch}, {length}), got {tuple(step_weights.shape)}")
+    steps = step_weights.to(dtype=targets.dtype, device=targets.device).T[1:, None, :]
+    return weights * steps
 
 
 class _ScratchPool:
@@ -297,7 +311,7 @@ class _SequenceLoss(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, weight: Tensor, bias: Tensor, initial_slow: Tensor, targets: Tensor,
-                time_constants: Tensor, feedback_rate: float, io_weights: Tensor,
+                time_constants: Tensor, feedback_rate: float, error_weights: Tensor,
                 scratch: _ScratchPool) -> Tensor:
         targets = targets.detach()
         length, batch = targets.shape[1], targets.shape[0]
@@ -307,8 +321,8 @@ class _SequenceLoss(torch.autograd.Function):
         scratch.give(scaled)
         io = targets.shape[-1]
         residual = 2.0 * squashed[1:, :io] - 1.0 - targets.permute(1, 2, 0)[1:]
-        losses = (residual.square() * io_weights[:, None]).sum(dim=(0, 1))
-        ctx.save_for_backward(weight, time_constants, squashed, residual, io_weights, targets)
+        losses = (residual.square() * error_weights).sum(dim=(0, 1))
+        ctx.save_for_backward(weight, time_constants, squashed, residual, error_weights, targets)
         ctx.feedback_rate = feedback_rate
         ctx.slow_size = initial_slow.shape[1]
         ctx.scratch = scratch
@@ -321,7 +335,7 @@ class _SequenceLoss(torch.autograd.Function):
 
         With y = 2 s - 1, 1 - y^2 = 4 s (1 - s); the 4 is folded into g and k W M.
         """
-        weight, time_constants, squashed, residual, io_weights, targets = ctx.saved_tensors
+        weight, time_constants, squashed, residual, error_weights, targets = ctx.saved_tensors
         alpha = ctx.feedback_rate
         length, size, batch = squashed.shape
         io = residual.shape[1]
@@ -334,7 +348,7 @@ class _SequenceLoss(torch.autograd.Function):
         grad_internal = ctx.scratch.take(tuple(squashed.shape), squashed)
         grad_internal[0].zero_()
         grad_internal[1:, io:].zero_()
-        torch.mul(residual, (8.0 * io_weights)[:, None] * grad_losses, out=grad_internal[1:, :io])
+        torch.mul(residual, 8.0 * error_weights * grad_losses, out=grad_internal[1:, :io])
         slope = ctx.scratch.take(tuple(squashed.shape), squashed)
         torch.addcmul(squashed, squashed, squashed, value=-1.0, out=slope)
         grad_steps, slope_steps = grad_internal.unbind(0), slope.unbind(0)

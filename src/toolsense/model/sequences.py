@@ -21,7 +21,11 @@ class SequenceArrays:
     ``image`` is uint8 (T, H, W, 3) RGB; ``joints`` (T, 7) holds 6 arm joint angles and the
     gripper angle; ``grip`` (T, 1) the grip-strength command; ``force`` (T, 6) the wrist
     force/torque; ``tactile`` (T, 4) the gripper's touch points. ``ingredient`` and ``amount``
-    label the learned Cs(0) of this sequence; ``name`` identifies the episode.
+    label the learned Cs(0) of this sequence; ``name`` identifies the episode. ``focus`` (T,)
+    bool, optional, marks the steps where the task needs the motion most precisely (in the
+    kitchen: the demonstration's tool at work in the pot); ``TrainConfig.mtrnn_focus_weight``
+    weighs their errors. It is a training weight derived from the data, not data: the model's
+    data fingerprint leaves it out.
     """
 
     image: np.ndarray
@@ -32,6 +36,7 @@ class SequenceArrays:
     ingredient: str
     amount: float
     name: str = ""
+    focus: np.ndarray | None = None
 
     @property
     def length(self) -> int:
@@ -59,6 +64,9 @@ class SequenceArrays:
                                           f"got {values.dtype} {values.shape}")
             if not np.all(np.isfinite(values)):
                 raise SequenceFormatError(f"{where}.{name}: contains NaN or infinity")
+        if self.focus is not None and (self.focus.dtype != np.bool_ or self.focus.shape != (length,)):
+            raise SequenceFormatError(f"{where}.focus: expected bool ({length},), got "
+                                      f"{self.focus.dtype} {self.focus.shape}")
         if not isinstance(self.ingredient, str) or not self.ingredient:
             raise SequenceFormatError(f"{where}.ingredient: must be a non-empty string")
         if not isinstance(self.amount, numbers.Real) or not np.isfinite(self.amount):

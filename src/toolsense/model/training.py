@@ -102,9 +102,9 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
     targets = torch.as_tensor(np.stack([io_matrix(config.model, normalizer, sequence, feats)
                                         for sequence, feats in zip(sequences, features)]),
                               device=device)
-    mtrnn, slow_table, mtrnn_curve = _train_mtrnn(targets, config, device,
-                                                  state_dir / "mtrnn.safetensors", fingerprint,
-                                                  report, start_from, continued_from)
+    mtrnn, slow_table, mtrnn_curve = _train_mtrnn(targets, focus_step_weights(sequences, config.train),
+                                                  config, device, state_dir / "mtrnn.safetensors",
+                                                  fingerprint, report, start_from, continued_from)
     model = TrainedModel(
         config=config, cae=cae, mtrnn=mtrnn, normalizer=normalizer,
         latent_codes=latent_codes_for(sequences, slow_table), data_fingerprint=fingerprint,
@@ -325,8 +325,22 @@ def motor_loss_weights(config: ModelConfig, motor_weight: float) -> Tensor:
     return weights
 
 
-def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state_path: Path,
-                 fingerprint: str, report: ProgressCallback, start_from: TrainedModel | None = None,
+def focus_step_weights(sequences: Sequence[SequenceArrays], train: TrainConfig) -> Tensor | None:
+    """(B, L) weights of Eq. 5's errors by step: ``mtrnn_focus_weight`` at each sequence's focus
+    steps, 1 elsewhere; None when the weight is 1 (every step alike, as published)."""
+    if train.mtrnn_focus_weight == 1.0:
+        return None
+    unmarked = [s.name or str(i) for i, s in enumerate(sequences) if s.focus is None or not s.focus.any()]
+    if unmarked:
+        raise SequenceFormatError(f"sequence {unmarked[0]}.focus: train.mtrnn_focus_weight is "
+                                  f"{train.mtrnn_focus_weight:g} but no step is marked as focus")
+    focus = torch.as_tensor(np.stack([s.focus for s in sequences]))
+    return 1.0 + (train.mtrnn_focus_weight - 1.0) * focus.to(torch.float32)
+
+
+def _train_mtrnn(targets: Tensor, step_weights: Tensor | None, config: RunConfig, device: torch.device,
+                 state_path: Path, fingerprint: str, report: ProgressCallback,
+                 start_from: TrainedModel | None = None,
                  continued_from: ContinuedFrom | None = None) -> tuple[MTRNN, Tensor, _Curve]:
     """Eq. 5 over all whole sequences at once, one update of weights and Cs(0) per epoch."""
     train, mtrnn_config = config.train, config.model.mtrnn
@@ -351,11 +365,14 @@ def _train_mtrnn(targets: Tensor, config: RunConfig, device: torch.device, state
             slow_table.copy_(saved["latent.initial_slow_states"])
     values_per_epoch = targets.shape[0] * (targets.shape[1] - 1) * targets.shape[2]
     io_weights = motor_loss_weights(config.model, train.mtrnn_motor_weight).to(device)
+    if step_weights is not None:
+        step_weights = step_weights.to(device=device, dtype=targets.dtype)
     for epoch in range(start, train.mtrnn_epochs):
         for group in optimizer.param_groups:  # a function of the epoch alone, so a resumed run matches
             group["lr"] = annealed_learning_rate(train, epoch)
         optimizer.zero_grad(set_to_none=True)
-        loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train, io_weights).sum()
+        loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train, io_weights,
+                                     step_weights).sum()
         loss.backward()
         if train.mtrnn_gradient_clip > 0:
             torch.nn.utils.clip_grad_norm_([mtrnn.weight, mtrnn.bias, slow_table],

@@ -13,7 +13,7 @@ import mink
 import mujoco
 import numpy as np
 
-from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot
+from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot, working_point
 
 
 class IKError(RuntimeError):
@@ -40,6 +40,7 @@ class ArmIK:
     """Differential IK (mink + daqp) for the grip point, with joint limits and a posture prior."""
 
     def __init__(self, layout: KitchenLayout, posture: np.ndarray | None = None) -> None:
+        self.layout = layout
         self.model = build_robot_model(layout)
         self.configuration = mink.Configuration(self.model)
         self.task = mink.FrameTask("grip_point", "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
@@ -59,6 +60,13 @@ class ArmIK:
         data = self.configuration.data
         site = self.model.site("grip_point").id
         return Pose(data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy())
+
+    def working_points(self, arm_targets: np.ndarray, tool: str) -> np.ndarray:
+        """(steps, 3) world positions of ``tool``'s working point (cup or blade centre) if held as
+        the rack presents it, at each row's first 6 values (arm joint angles)."""
+        offset = working_point(tool)
+        poses = [self.forward(np.asarray(row[:6], dtype=np.float64)) for row in arm_targets]
+        return np.array([pose.position + pose.rotation @ offset for pose in poses]).reshape(-1, 3)
 
     def solve(self, target: Pose, initial: np.ndarray, *, tolerance: float = 1e-3,
               rotation_tolerance: float = 1e-2, max_iterations: int = 300, dt: float = 0.05,

@@ -68,6 +68,12 @@ class KitchenLayout:
     camera_target: tuple[float, float, float] = (0.48, -0.04, 0.0)  # on the table surface
     camera_fovy: float = 58.0
 
+    def inside_pot(self, points: np.ndarray, above_rim: float = 0.02) -> np.ndarray:
+        """Which of ``points`` (N, 3) lie within the pot's radius and below its rim plus ``above_rim``."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        horizontal = np.linalg.norm(points[:, :2] - np.asarray(self.pot_center), axis=1)
+        return (horizontal < self.pot_radius) & (points[:, 2] < self.pot_bottom_z + self.pot_height + above_rim)
+
     def rest_xy(self, tool: str) -> tuple[float, float]:
         return {"ladle": self.ladle_rest, "turner": self.turner_rest}[tool]
 
