@@ -35,6 +35,10 @@ def test_a_study_records_every_trial_resumes_and_repeats_byte_for_byte(model_dir
     assert mean[0]["slow_state"] == mean[1]["slow_state"]  # no perception: one Cs(0) for all
     assert "search_seconds" not in mean[0] and "step_ms" not in mean[0]
     assert 0.0 <= mean[0]["generation_feedback_rate"] <= 1.0 and 0.0 <= mean[0]["entry_feedback_rate"] <= 1.0
+    for spec in SPECS:  # what each trial's ingredient was taken for: the nearest training latent's pair
+        nearest = json.loads((tmp_path / "a" / "fast" / f"{spec.stem}.json").read_text())["nearest_training"]
+        entry = summary["conditions"]["fast"]["per_ingredient"][f"{spec.ingredient} {spec.amount:g}"]
+        assert entry["nearest_training"] == {f"{nearest['ingredient']} {nearest['amount']:g}": 1}
 
     ran_again: list[str] = []
     evaluate(model_dir, tmp_path / "a", SPECS, ("fast", "mean"), workers=2, settings=TINY, progress=ran_again.append)

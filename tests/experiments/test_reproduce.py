@@ -22,7 +22,8 @@ def test_reproduce_runs_every_step_and_a_rerun_changes_nothing(tmp_path):
     assert summary["conditions"]["fast"]["planned"] == 3  # bread 1 and 2 blocks, tofu 1 block
     report = (tmp_path / "report.md").read_text()
     for needle in ("## trained ingredients", "## untrained ingredients", "## Latent space", "## Beside the paper",
-                   "71.7 %", "no active perception", "the ceiling", "Wilson", "## Looked at closely"):
+                   "71.7 %", "no active perception", "the ceiling", "Wilson", "## Looked at closely",
+                   "nearest training latent (trials)"):
         assert needle in report, needle
     assert (tmp_path / "stages.png").stat().st_size > 10_000 and (tmp_path / "latent" / "latent_pca.png").exists()
     showcase = tmp_path / "showcase"

@@ -204,13 +204,18 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
             count = sum(bool(d["stages"][stage]) for d in valid)
             low, high = wilson_interval(count, len(valid))
             stages[stage] = {"successes": count, "rate": count / len(valid) if valid else 0.0, "wilson95": [low, high]}
-        per_ingredient: dict[str, dict[str, int]] = {}
+        per_ingredient: dict[str, dict[str, Any]] = {}
         for d in valid:
             key = f"{d['ingredient']} {d['amount']:g}"
             entry = per_ingredient.setdefault(key, {"trials": 0, "tool_selection": 0, "success": 0})
             entry["trials"] += 1
             entry["tool_selection"] += bool(d["stages"]["tool_selection"])
             entry["success"] += bool(d["stages"]["success"])
+            if d.get("nearest_training"):  # what the search took the ingredient for: the pair of the nearest latent
+                nearest = d["nearest_training"]
+                taken_for = entry.setdefault("nearest_training", {})
+                pair = f"{nearest['ingredient']} {nearest['amount']:g}"
+                taken_for[pair] = taken_for.get(pair, 0) + 1
         summary["conditions"][condition] = {
             "planned": len(specs), "recorded": len(documents), "valid": len(valid),
             "invalid": len(documents) - len(valid), "stages": stages, "per_ingredient": per_ingredient,

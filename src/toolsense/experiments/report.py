@@ -63,9 +63,17 @@ def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
     result = summary["conditions"].get(condition)
     if not result:
         return []
-    lines = ["| ingredient | trials | right tool first | served |", "|---|---|---|---|"]
-    for key, entry in result["per_ingredient"].items():
-        lines.append(f"| {key} | {entry['trials']} | {entry['tool_selection']} | {entry['success']} |")
+    entries = result["per_ingredient"]
+    recognised = any("nearest_training" in entry for entry in entries.values())
+    lines = ["| ingredient | trials | right tool first | served |" + (" nearest training latent (trials) |" if recognised else ""),
+             "|---|---|---|---|" + ("---|" if recognised else "")]
+    for key, entry in entries.items():
+        taken_for = sorted(entry.get("nearest_training", {}).items(), key=lambda item: (-item[1], item[0]))
+        lines.append(f"| {key} | {entry['trials']} | {entry['tool_selection']} | {entry['success']} |"
+                     + (" " + ", ".join(f"{pair} x{count}" for pair, count in taken_for) + " |" if recognised else ""))
+    if recognised:
+        lines += ["", "Nearest training latent: the training sequence whose learned Cs(0) lies closest to the one "
+                  "the search found, by its ingredient and amount; what the robot took the ingredient for."]
     return lines
 
 
