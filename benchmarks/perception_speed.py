@@ -23,6 +23,7 @@ from toolsense.experiments.datasets import load_sequences
 from toolsense.model import load_model
 from toolsense.model.mtrnn import mix_feedback
 from toolsense.perception import SearchSettings, search_latent
+from toolsense.world.scene import KitchenLayout
 from toolsense.data.episodes import list_episodes, read_episode
 
 
@@ -35,7 +36,8 @@ def main() -> None:
     torch.set_num_threads(1)
     model = load_model(args.model)
     cae = model.config.model.cae
-    sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source)[: args.episodes]
+    sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source,
+                               model.config.model.motor_space)[: args.episodes]
     stir_steps = read_episode(list_episodes(args.data)[0], images=False).meta.stir_steps
     print(f"{'episode':>24} {'paper s':>8} {'paper loss':>11} {'fast s':>7} {'fast loss':>10} {'speed-up':>8}  within 1 %")
     for sequence in sequences:
@@ -53,15 +55,16 @@ def main() -> None:
     sequence = sequences[0]
     from toolsense.world.kitchen import Observation
 
+    loop.use_layout(KitchenLayout())
+    command = loop.action_from(prediction, np.zeros(6))
     for t in range(stir_steps, min(stir_steps + 200, sequence.length)):
-        observation = Observation(sequence.image[t], sequence.joints[t], sequence.grip[t], sequence.force[t], sequence.tactile[t])
+        observation = Observation(sequence.image[t], command[:7], sequence.grip[t], sequence.force[t], sequence.tactile[t])
         tick = time.perf_counter()
         with torch.no_grad():
-            command = np.concatenate([sequence.joints[t], sequence.grip[t]])  # the motor values, as the model reads them
             live = torch.as_tensor(loop.io_rows([observation], [command]), dtype=torch.float32)
             internal = mtrnn.step(internal, mix_feedback(prediction, live, loop.generation_rate))
             prediction = mtrnn.prediction(internal)
-            loop.action_from(prediction)
+            command = loop.action_from(prediction, command[:6])  # with a grip-pose model, inverse kinematics too
         times.append(time.perf_counter() - tick)
     print(f"motion-generation step at batch 1: median {1000 * statistics.median(times):.2f} ms, "
           f"p99 {1000 * float(np.percentile(times, 99)):.2f} ms over {len(times)} steps")

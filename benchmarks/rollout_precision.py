@@ -25,8 +25,15 @@ import toolsense  # noqa: F401
 from toolsense.data.episodes import list_episodes, read_episode
 from toolsense.experiments.datasets import load_sequences
 from toolsense.model import load_model
-from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import KitchenLayout
+from toolsense.world.kinematics import ArmIK, Pose, pose_from_vector
+from toolsense.world.scene import KitchenLayout, working_point
+
+
+def grip_poses(ik: ArmIK, motor: np.ndarray, motor_space: str) -> list[Pose]:
+    """The grip pose of each row of motor values (joint angles or pose vectors)."""
+    if motor_space == "joints":
+        return [ik.forward(row[:6]) for row in motor]
+    return [pose_from_vector(row[:6]) for row in motor]
 
 
 def main() -> None:
@@ -40,9 +47,11 @@ def main() -> None:
     model = load_model(args.model)
     rate = model.config.model.mtrnn.feedback_rate_generation if args.rate is None else args.rate
     cae = model.config.model.cae
-    sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source)
+    sequences = load_sequences(args.data, cae.image_height, cae.image_width, model.config.model.motor_source,
+                               model.config.model.motor_space)
     tools = [read_episode(path, images=False).meta.demonstrator.get("tool") for path in list_episodes(args.data)]
     ik = ArmIK(KitchenLayout())
+    space = model.config.model.motor_space
     table = model.initial_slow_states()
     medians, grips, joint_errors, heights = [], [], [], []
     by_pair: dict[tuple[str, float], list[tuple[float, float]]] = {}
@@ -53,34 +62,38 @@ def main() -> None:
         with torch.no_grad():
             predicted = model.rollout(table[index:index + 1], io, feedback_rate=rate).predictions[0]
         ours, recorded = model.split_io(predicted), model.split_io(torch.as_tensor(io))
-        # prediction t is of step t + 1
+        # prediction t is of step t + 1; the model's and the recorded motor rows as grip poses
+        poses_ours, poses_recorded = grip_poses(ik, ours["motor"], space), grip_poses(ik, recorded["motor"], space)
         start = args.stir_steps - 1
-        q_ours, q_recorded = ours["motor"][start:, :6], recorded["motor"][start + 1:, :6]
-        errors = np.array([np.linalg.norm(ik.forward(a).position - ik.forward(b).position)
-                           for a, b in zip(q_ours, q_recorded)])
+        errors = np.array([np.linalg.norm(a.position - b.position)
+                           for a, b in zip(poses_ours[start:], poses_recorded[start + 1:])])
         grip = float(np.mean(np.abs(ours["grip"][start:, 0] - recorded["grip"][start + 1:, 0])))
-        joint = float(np.mean(np.abs(q_ours - q_recorded)))
         medians.append(np.median(errors))
         grips.append(grip)
-        joint_errors.append(joint)
+        joints = ""
+        if space == "joints":
+            joint_errors.append(float(np.mean(np.abs(ours["motor"][start:, :6] - recorded["motor"][start + 1:, :6]))))
+            joints = f"  joints {joint_errors[-1]:.4f}"
         in_pot = ""
         if sequence.focus is not None and sequence.focus.any():
             steps = np.flatnonzero(sequence.focus)  # datum t is predicted at row t - 1
-            offsets = (ik.working_points(ours["motor"][steps - 1], tools[index])
-                       - ik.working_points(recorded["motor"][steps], tools[index]))
+            offset = working_point(tools[index])
+            offsets = np.array([(a.position + a.rotation @ offset) - (b.position + b.rotation @ offset)
+                                for a, b in zip([poses_ours[k - 1] for k in steps], [poses_recorded[k] for k in steps])])
             heights.append(1000 * offsets[:, 2].mean())
             by_pair.setdefault((sequence.ingredient, sequence.amount), []).append(
                 (1000 * np.median(np.linalg.norm(offsets, axis=1)), heights[-1]))
             in_pot = (f"  in pot ({len(steps)} steps): median {1000 * np.median(np.linalg.norm(offsets, axis=1)):5.1f}"
                       f"  height {heights[-1]:+5.1f}")
         print(f"{model.latent_codes[index].name:>20}: median {1000 * np.median(errors):5.1f}  "
-              f"max {1000 * errors.max():5.1f}  joints {joint:.4f}  grip {grip:4.1f}{in_pot}")
+              f"max {1000 * errors.max():5.1f}{joints}  grip {grip:4.1f}{in_pot}")
     for (ingredient, amount), values in by_pair.items():
         distances, pair_heights = zip(*values)
         print(f"{ingredient:>14} {amount:g}: tool in the pot, median distance {np.mean(distances):5.1f} mm, "
               f"height {np.mean(pair_heights):+5.1f} mm (mean of {len(values)})")
     print(f"all {len(sequences)}: median of medians {1000 * np.median(medians):.1f} mm, "
-          f"mean joint error {np.mean(joint_errors):.4f} rad, mean grip error {np.mean(grips):.1f} N"
+          + (f"mean joint error {np.mean(joint_errors):.4f} rad, " if joint_errors else "")
+          + f"mean grip error {np.mean(grips):.1f} N"
           + (f", tool height in the pot {np.mean(heights):+.1f} mm (mean)" if heights else ""))
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ def still(kitchen: Kitchen):
     return np.repeat(kitchen.command[None], kitchen.config.motion_steps, axis=0), {"policy": "still"}
 
 
-def tiny_trained_model(folder: Path) -> tuple[TrainedModel, WorldConfig]:
+def tiny_trained_model(folder: Path, motor_space: str = "joints") -> tuple[TrainedModel, WorldConfig]:
     torch.set_num_threads(1)
     world = world_preset("tiny").replace(stir_steps=10, motion_steps=6)
     catalogue = default_catalogue()
@@ -31,6 +32,7 @@ def tiny_trained_model(folder: Path) -> tuple[TrainedModel, WorldConfig]:
         episode, _ = record_episode(Kitchen(catalogue[name], amount, world), seed=0, planner=still)
         write_episode(data / f"{name}_{amount}_rep0.h5", episode)
     config = preset("tiny")
+    config = dataclasses.replace(config, model=dataclasses.replace(config.model, motor_space=motor_space))
     sequences = load_sequences(data, config.model.cae.image_height, config.model.cae.image_width,
-                               config.model.motor_source)
+                               config.model.motor_source, config.model.motor_space)
     return train_model(sequences, config, folder / "model"), world

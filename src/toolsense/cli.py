@@ -142,6 +142,8 @@ def train(
     mtrnn_epochs: Optional[int] = typer.Option(None, min=1, help="MTRNN epochs (default: the preset's)"),
     motor_source: Optional[str] = typer.Option(None, help="motor values: command (the joint targets sent) | observed "
                                                "(the measured angles); default: the preset's (command)"),
+    motor_space: Optional[str] = typer.Option(None, help="arm motor values: joints (the joint angles) | grip_pose "
+                                              "(the grip point's pose, joints by IK); default: the preset's (joints)"),
     mtrnn_learning_rate: Optional[float] = typer.Option(None, help="MTRNN learning rate (default: the preset's)"),
     mtrnn_final_learning_rate: Optional[float] = typer.Option(
         None, help="anneal the MTRNN learning rate along a half cosine to this (default: the preset's, constant)"),
@@ -169,11 +171,13 @@ def train(
                      "mtrnn_focus_weight": mtrnn_focus_weight}
         config = dataclasses.replace(config, train=dataclasses.replace(
             config.train, **{name: value for name, value in overrides.items() if value is not None}))
-        if motor_source is not None:
-            config = dataclasses.replace(config, model=dataclasses.replace(config.model, motor_source=motor_source))
+        motor = {"motor_source": motor_source, "motor_space": motor_space}
+        config = dataclasses.replace(config, model=dataclasses.replace(
+            config.model, **{name: value for name, value in motor.items() if value is not None}))
         start = load_model(start_from, modalities=config.model.modalities) if start_from is not None else None
         cae = config.model.cae
-        sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
+        sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
+                                   config.model.motor_space)
         with rich_progress() as progress:
             from .model import train_model
 

@@ -86,10 +86,10 @@ def test_the_gripper_latches_closed_until_the_prediction_clearly_opens(setup, mo
     for opening in predicted:
         monkeypatch.setattr(model, "split_io", lambda _, o=opening: {"motor": np.array([0.0] * 6 + [o]),
                                                                        "grip": np.array([25.0])})
-        sent.append(float(loop.action_from([None])[6]))
+        sent.append(float(loop.action_from([None], np.zeros(6))[6]))
     assert sent == [0.06, 0.03, 0.0, 0.0, 0.0, 0.05, 0.03, 0.0]
     raw = ClosedLoop(model, LoopSettings(close_below=None))
-    assert float(raw.action_from([None])[6]) == 0.01
+    assert float(raw.action_from([None], np.zeros(6))[6]) == 0.01
 
 
 def test_the_motor_rows_are_the_commands_sent_or_the_measured_angles_as_the_model_was_trained(setup):
@@ -111,6 +111,39 @@ def test_the_motor_rows_are_the_commands_sent_or_the_measured_angles_as_the_mode
     record = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5))).run(
         Kitchen(catalogue["rice"], 300, world), seed=1, keep_arrays=True)
     assert record.arrays["command"].shape == (world.motion_steps, 8)
+
+
+def test_a_grip_pose_model_reads_poses_and_sends_joint_targets_by_inverse_kinematics(tmp_path, monkeypatch):
+    from toolsense.world.kinematics import ArmIK, pose_vector
+    from toolsense.world.kitchen import Observation
+
+    model, world = tiny_trained_model(tmp_path, motor_space="grip_pose")
+    assert model.config.model.motor_space == "grip_pose"
+    kitchen = Kitchen(default_catalogue()["rice"], 300, world)
+    ik = ArmIK(kitchen.layout)
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5), close_below=None))
+    loop.use_layout(kitchen.layout)
+    command = np.array([0.1, -0.2, 0.3, -0.1, 0.2, 0.05, 0.04, 20.0])
+    observation = Observation(np.zeros((world.image_height, world.image_width, 3), np.uint8),
+                              joints=command[:7], grip=np.array([20.0]), force=np.zeros(6), tactile=np.zeros(4))
+    motor = model.split_io(loop.io_rows([observation], [command])[0])["motor"]
+    np.testing.assert_allclose(motor[:6], pose_vector(ik.forward(command[:6])), atol=1e-5)
+    np.testing.assert_allclose(motor[6], command[6], atol=1e-6)
+
+    target = np.array([0.12, -0.18, 0.33, -0.12, 0.18, 0.07])  # a pose near the command's
+    monkeypatch.setattr(model, "split_io", lambda _: {"motor": np.concatenate([pose_vector(ik.forward(target)), [0.03]]),
+                                                      "grip": np.array([25.0])})
+    action = loop.action_from([None], command[:6])
+    assert np.linalg.norm(ik.forward(action[:6]).position - ik.forward(target).position) < 1e-3
+    assert action[6] == pytest.approx(0.03) and action[7] == pytest.approx(25.0)
+    monkeypatch.undo()
+
+    record = loop.run(kitchen, seed=1, keep_arrays=True)
+    sent = record.arrays["command"]
+    assert sent.shape == (world.motion_steps, 8) and np.all(np.isfinite(sent))
+    low, high = ik.model.jnt_range[:6, 0], ik.model.jnt_range[:6, 1]
+    assert np.all((sent[:, :6] >= low - 1e-6) & (sent[:, :6] <= high + 1e-6))
+    assert np.abs(np.diff(sent[:, :6], axis=0)).max() < 0.2  # warm-started: no jump to another IK branch
 
 
 def test_feedback_rates_outside_zero_to_one_are_refused(setup):

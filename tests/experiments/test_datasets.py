@@ -11,7 +11,7 @@ from toolsense.data.episodes import read_episode, write_episode
 from toolsense.data.recording import record_episode
 from toolsense.experiments.datasets import load_sequences, work_in_pot
 from toolsense.world import Kitchen, default_catalogue, world_preset
-from toolsense.world.kinematics import ArmIK, Pose
+from toolsense.world.kinematics import ArmIK, Pose, pose_vector
 from toolsense.world.scene import LEVEL_TILT, KitchenLayout
 from toolsense.world.scripted import ladle_scoop
 
@@ -29,6 +29,13 @@ def test_the_motor_values_follow_the_motor_source(tmp_path):
     np.testing.assert_array_equal(commanded.force, measured.force)
     with pytest.raises(ValueError, match="motor_source"):
         load_sequences(tmp_path, world.image_height, world.image_width, "planned")
+    posed = load_sequences(tmp_path, world.image_height, world.image_width, "command", "grip_pose")[0]
+    ik = ArmIK(KitchenLayout())
+    expected = np.array([pose_vector(ik.forward(q)) for q in recorded.command[:, :6]])
+    np.testing.assert_allclose(posed.joints[:, :6], expected, atol=1e-6)
+    np.testing.assert_array_equal(posed.joints[:, 6], commanded.joints[:, 6])  # the opening passes through
+    with pytest.raises(ValueError, match="motor_space"):
+        load_sequences(tmp_path, world.image_height, world.image_width, "command", "cartesian")
 
 
 def test_focus_marks_the_motion_steps_that_put_the_tool_to_work_in_the_pot():

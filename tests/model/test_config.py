@@ -8,7 +8,8 @@ import json
 import pytest
 
 from toolsense.model.config import (EXPERIMENT_2_INPUT_SETS, PRESET_NAMES, CAEConfig,
-                                    ConfigError, LATER_FIELDS, Modalities, MTRNNConfig, RunConfig, TrainConfig,
+                                    ConfigError, LATER_FIELDS, Modalities, ModelConfig, MTRNNConfig, RunConfig,
+                                    TrainConfig,
                                     preset)
 
 
@@ -81,6 +82,8 @@ def test_experiment_2_has_the_five_input_sets() -> None:
     (lambda: TrainConfig(cae_optimizer="rmsprop"), "train.cae_optimizer"),
     (lambda: TrainConfig(device="tpu"), "train.device"),
     (lambda: TrainConfig(mtrnn_learning_rate=-1.0), "train.mtrnn_learning_rate"),
+    (lambda: TrainConfig(mtrnn_focus_weight=0.0), "train.mtrnn_focus_weight"),
+    (lambda: ModelConfig(motor_space="cartesian"), "model.motor_space"),
     (lambda: Modalities(image=False, force=False, tactile=False), "modalities"),
     (lambda: Modalities.parse("image,smell"), "modalities"),
     (lambda: preset("huge"), "preset"),
@@ -111,10 +114,11 @@ def test_json_with_unknown_missing_or_mistyped_fields_is_refused() -> None:
 def test_a_file_written_before_the_later_fields_takes_their_defaults() -> None:
     document = preset("quick").to_dict()
     for name in LATER_FIELDS:
-        del document["train"][name]
+        del document["model" if name in document["model"] else "train"][name]
     train = RunConfig.from_dict(document).train
     assert train.mtrnn_final_learning_rate is None and train.mtrnn_motor_weight == 1.0
     assert train.mtrnn_focus_weight == 1.0
+    assert RunConfig.from_dict(document).model.motor_space == "joints"
 
 
 def test_with_modalities_changes_only_the_modalities() -> None:

@@ -36,7 +36,10 @@ from ..model.normalize import assemble_io
 from ..model.trained import TrainedModel
 from ..perception import SearchSettings, search_latent
 from ..world.judge import JudgeSettings, TrialMonitor
+from ..world.kinematics import ArmIK
 from ..world.kitchen import Kitchen, Observation
+from ..world.scene import KitchenLayout
+from .motor_space import joint_targets, motor_values
 
 
 class LoopError(ValueError):
@@ -109,7 +112,10 @@ class ClosedLoop:
             if not 0.0 <= rate <= 1.0:
                 raise LoopError(f"loop settings: field {name!r}: must be within [0, 1], got {rate!r}")
         self.cae = config.cae
+        self.motor_space = config.motor_space
         self._closed = False  # the gripper latch (see ``LoopSettings.close_below``)
+        self._ik: dict[KitchenLayout, ArmIK] = {}  # for a ``grip_pose`` motor space
+        self._arm_ik: ArmIK | None = None  # the one `use_layout` chose
 
     def check_world(self, kitchen: Kitchen) -> None:
         config = kitchen.config
@@ -118,6 +124,13 @@ class ClosedLoop:
                            self.cae.image_height, self.cae.image_width, "world camera")
         except ImageSizeError as error:
             raise LoopError(str(error)) from None
+
+    def use_layout(self, layout: KitchenLayout) -> None:
+        """Take the arm of ``layout`` for the conversions of a ``grip_pose`` motor space (`run` does)."""
+        if self.motor_space != "joints":
+            if layout not in self._ik:
+                self._ik[layout] = ArmIK(layout)
+            self._arm_ik = self._ik[layout]
 
     def io_rows(self, observations: list[Observation], commands: list[np.ndarray]) -> np.ndarray:
         """The (T, io) matrix in the model's layout: CAE features and scaled data.
@@ -129,7 +142,7 @@ class ClosedLoop:
         motor = (np.stack([c[:7] for c in commands]) if self.model.config.model.motor_source == "command"
                  else np.stack([o.joints for o in observations]))
         blocks = {
-            "motor": motor,
+            "motor": motor_values(self._arm_ik, motor, self.motor_space),
             "grip": np.stack([o.grip for o in observations]),
             "force": np.stack([o.force for o in observations]),
             "tactile": np.stack([o.tactile for o in observations]),
@@ -139,10 +152,14 @@ class ClosedLoop:
             blocks["image"] = self.model.encode_images(images)
         return assemble_io(self.layout, self.model.normalizer, blocks)
 
-    def action_from(self, prediction: torch.Tensor) -> np.ndarray:
-        """The robot command from the network's IO prediction: joints, opening, grip in data units."""
+    def action_from(self, prediction: torch.Tensor, previous_arm: np.ndarray) -> np.ndarray:
+        """The robot command from the network's IO prediction: joints, opening, grip in data units.
+
+        ``previous_arm``: the arm joint targets in force, where inverse kinematics starts from
+        when the model's motor space is the grip pose."""
         values = self.model.split_io(prediction[0])
-        motor, grip = values["motor"], values["grip"]
+        motor = joint_targets(self._arm_ik, values["motor"], self.motor_space, previous_arm)
+        grip = values["grip"]
         opening = motor[6:7].copy()
         if self.settings.close_below is not None:
             if self._closed and opening[0] > self.settings.open_above:
@@ -158,6 +175,7 @@ class ClosedLoop:
         config = kitchen.config
         kitchen.reset(seed)
         self._closed = False
+        self.use_layout(kitchen.layout)
         stirring_commands: list[np.ndarray] = []
         stirring = kitchen.stir(on_step=lambda _: stirring_commands.append(kitchen.command))
         observed = self.io_rows(stirring, stirring_commands)
@@ -180,7 +198,7 @@ class ClosedLoop:
         step_seconds = 0.0
         for _ in range(config.motion_steps):
             tick = time.perf_counter()
-            action = self.action_from(prediction)
+            action = self.action_from(prediction, kitchen.command[:6])
             step_seconds += time.perf_counter() - tick
             observation = kitchen.step(action)
             monitor.observe()

@@ -48,7 +48,8 @@ def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name
             config = model_preset(model_preset_name, Modalities.parse(name))
             if sequences is None:
                 cae = config.model.cae
-                sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
+                sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
+                                           config.model.motor_space)
             train_model(sequences, config, model_dir)
         study = (studies or {}).get(name, folder / "eval")
         evaluate(model_dir, study, specs, ("fast",), workers=workers, settings=settings)

@@ -6,30 +6,35 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.motor_space import motor_values
 from ..data.episodes import DatasetError, list_episodes, read_episode
 from ..data.images import ImageSizeError, fit_image_size
-from ..model.config import MOTOR_SOURCES
+from ..model.config import MOTOR_SOURCES, MOTOR_SPACES
 from ..model.sequences import SequenceArrays
 from ..world.kinematics import ArmIK
 from ..world.scene import TOOLS, KitchenLayout
 
 
 def load_sequences(folder: str | Path, image_height: int, image_width: int,
-                   motor_source: str = "command") -> list[SequenceArrays]:
+                   motor_source: str = "command", motor_space: str = "joints") -> list[SequenceArrays]:
     """Every valid episode in ``folder`` as a SequenceArrays; the first invalid file stops it.
 
     ``motor_source`` (``ModelConfig.motor_source``): the motor values are the recorded commands
-    (6 joint targets and the gripper opening) or the measured joint angles and opening. Each
+    (6 joint targets and the gripper opening) or the measured joint angles and opening;
+    ``motor_space`` (``ModelConfig.motor_space``): the 6 arm values as joint angles or as the grip
+    pose they put the hand in (`toolsense.control.motor_space`). Each
     sequence's ``focus`` marks the motion steps where the tool the episode's demonstrator took
     works in the pot (`work_in_pot`); episodes that do not name their tool get none.
     """
     if motor_source not in MOTOR_SOURCES:
         raise ValueError(f"motor_source: expected one of {', '.join(MOTOR_SOURCES)}, got {motor_source!r}")
+    if motor_space not in MOTOR_SPACES:
+        raise ValueError(f"motor_space: expected one of {', '.join(MOTOR_SPACES)}, got {motor_space!r}")
     paths = list_episodes(folder)
     if not paths:
         raise DatasetError(f"{folder}: no episodes (*.h5)")
     sequences = []
-    ik = None
+    ik = ArmIK(KitchenLayout())
     for path in paths:
         episode = read_episode(path)
         obs = episode.obs
@@ -38,13 +43,11 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
         except ImageSizeError as error:
             raise DatasetError(str(error)) from None
         tool = episode.meta.demonstrator.get("tool")
-        focus = None
-        if tool in TOOLS:
-            ik = ik or ArmIK(KitchenLayout())
-            focus = work_in_pot(ik, episode.command, tool, episode.meta.stir_steps)
+        focus = work_in_pot(ik, episode.command, tool, episode.meta.stir_steps) if tool in TOOLS else None
+        motor = episode.command[:, :7] if motor_source == "command" else obs["joints"]
         sequences.append(SequenceArrays(
             image=image,
-            joints=(episode.command[:, :7] if motor_source == "command" else obs["joints"]).astype(np.float32),
+            joints=motor_values(ik, motor, motor_space).astype(np.float32),
             grip=obs["grip"].astype(np.float32),
             force=obs["force"].astype(np.float32), tactile=obs["tactile"].astype(np.float32),
             ingredient=episode.meta.ingredient, amount=float(episode.meta.amount), name=path.stem,
@@ -63,3 +66,4 @@ def work_in_pot(ik: ArmIK, commands: np.ndarray, tool: str, stir_steps: int) -> 
     focus = np.zeros(len(commands), dtype=bool)
     focus[stir_steps:] = ik.layout.inside_pot(ik.working_points(commands[stir_steps:], tool))
     return focus
+

@@ -72,7 +72,8 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
     tick = time.perf_counter()
     config = model_preset(chosen.model)
     cae = config.model.cae
-    sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source)
+    sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
+                               config.model.motor_space)
     train_model(sequences, config, model_dir)
     progress(f"train: {len(sequences)} sequences ({time.perf_counter() - tick:.0f} s)")
 

@@ -26,6 +26,7 @@ FORCE_SIZE = 6
 TACTILE_SIZE = 4
 
 MOTOR_SOURCES: tuple[str, ...] = ("command", "observed")
+MOTOR_SPACES: tuple[str, ...] = ("joints", "grip_pose")
 OptimizerName = Literal["sgd", "adam"]
 PresetName = Literal["tiny", "quick", "paper"]
 PRESET_NAMES: tuple[str, ...] = ("tiny", "quick", "paper")
@@ -232,16 +233,25 @@ class ModelConfig:
     default): the motor values are the joint targets and gripper opening the demonstrator sent —
     what the network then sends is what the demonstration sent; force, touch and the camera still
     carry what really happened. ``observed``: the measured joint angles and gripper opening.
+
+    ``motor_space`` says how the arm's 6 motor values describe it: ``joints``, its joint angles,
+    as published; ``grip_pose``, the grip point's position (m) and the hand's rotation vector
+    (rad, from the upright hand), the joint targets then coming from inverse kinematics each
+    step. The pot's bottom is one height in every demonstration, which in joint space is a
+    curved surface. The 7th value is the gripper opening either way.
     """
 
     cae: CAEConfig = field(default_factory=CAEConfig)
     mtrnn: MTRNNConfig = field(default_factory=MTRNNConfig)
     modalities: Modalities = field(default_factory=Modalities)
     motor_source: str = "command"
+    motor_space: str = "joints"
 
     def __post_init__(self) -> None:
         if self.motor_source not in MOTOR_SOURCES:
             _fail("model.motor_source", f"must be one of {', '.join(MOTOR_SOURCES)}", self.motor_source)
+        if self.motor_space not in MOTOR_SPACES:
+            _fail("model.motor_space", f"must be one of {', '.join(MOTOR_SPACES)}", self.motor_space)
 
     @property
     def io_layout(self) -> tuple[IOBlock, ...]:
@@ -364,7 +374,7 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 
 
 # Fields added after models were first saved; their defaults reproduce the earlier behaviour.
-LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight"})
+LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space"})
 
 
 def config_from_dict(cls: type, data: Any, path: str = "") -> Any:

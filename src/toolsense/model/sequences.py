@@ -18,8 +18,8 @@ class SequenceFormatError(ValueError):
 class SequenceArrays:
     """A 10 Hz sensorimotor sequence (T steps) and what it was recorded with.
 
-    ``image`` is uint8 (T, H, W, 3) RGB; ``joints`` (T, 7) holds 6 arm joint angles and the
-    gripper angle; ``grip`` (T, 1) the grip-strength command; ``force`` (T, 6) the wrist
+    ``image`` is uint8 (T, H, W, 3) RGB; ``joints`` (T, 7) holds the motor values: 6 for the arm
+    (its joint angles, or the grip pose: ``ModelConfig.motor_space``) and the gripper opening; ``grip`` (T, 1) the grip-strength command; ``force`` (T, 6) the wrist
     force/torque; ``tactile`` (T, 4) the gripper's touch points. ``ingredient`` and ``amount``
     label the learned Cs(0) of this sequence; ``name`` identifies the episode. ``focus`` (T,)
     bool, optional, marks the steps where the task needs the motion most precisely (in the

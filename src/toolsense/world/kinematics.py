@@ -12,8 +12,9 @@ from dataclasses import dataclass
 import mink
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot, working_point
+from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot, tool_rotation, working_point
 
 
 class IKError(RuntimeError):
@@ -26,6 +27,23 @@ class Pose:
 
     position: np.ndarray
     rotation: np.ndarray
+
+
+# Grip poses as vectors measure the hand's rotation from the upright hand of the stirring (tilt 0,
+# yaw 0): every tilt the tasks use stays well within 180 deg of it, where rotation vectors are smooth.
+GRIP_REFERENCE = tool_rotation(0.0, 0.0)
+
+
+def pose_vector(pose: Pose) -> np.ndarray:
+    """(6,): the grip point's position (m) and the rotation vector (rad) from `GRIP_REFERENCE`."""
+    rotation = Rotation.from_matrix(GRIP_REFERENCE.T @ pose.rotation).as_rotvec()
+    return np.concatenate([pose.position, rotation])
+
+
+def pose_from_vector(vector: np.ndarray) -> Pose:
+    """Inverse of `pose_vector`."""
+    vector = np.asarray(vector, dtype=np.float64)
+    return Pose(vector[:3].copy(), GRIP_REFERENCE @ Rotation.from_rotvec(vector[3:6]).as_matrix())
 
 
 def build_robot_model(layout: KitchenLayout) -> mujoco.MjModel:
@@ -94,6 +112,25 @@ class ArmIK:
             return self.configuration.q[self.arm_qpos].copy()
         raise IKError(f"grip point cannot reach {np.round(target.position, 3).tolist()}: "
                       f"residual {np.linalg.norm(error[:3]) * 1000:.1f} mm, {np.linalg.norm(error[3:]):.3f} rad")
+
+    def track(self, target: Pose, previous: np.ndarray, iterations: int = 30, dt: float = 0.05,
+              tolerance: float = 2e-4, rotation_tolerance: float = 2e-3) -> np.ndarray:
+        """Arm joint angles moved from ``previous`` toward ``target``: differential IK steps within
+        the joint limits, as close as they get in ``iterations``. Never refuses: a control loop
+        must send a command every step, even toward a pose the arm cannot quite reach."""
+        q = np.zeros(self.model.nq)
+        q[self.arm_qpos] = previous
+        self.configuration.update(q)
+        se3 = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation), target.position)
+        self.task.set_target(se3)
+        for _ in range(iterations):
+            error = self.task.compute_error(self.configuration)
+            if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:]) < rotation_tolerance:
+                break
+            velocity = mink.solve_ik(self.configuration, [self.task, self.posture_task], dt, solver="daqp",
+                                     damping=1e-3, limits=self.limits)
+            self.configuration.integrate_inplace(velocity, dt)
+        return self.configuration.q[self.arm_qpos].copy()
 
     def solve_near(self, target: Pose, previous: np.ndarray, seeds: list[np.ndarray] | None = None,
                    **kwargs) -> np.ndarray:
