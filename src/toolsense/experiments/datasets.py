@@ -22,9 +22,9 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
     ``motor_source`` (``ModelConfig.motor_source``): the motor values are the recorded commands
     (6 joint targets and the gripper opening) or the measured joint angles and opening;
     ``motor_space`` (``ModelConfig.motor_space``): the 6 arm values as joint angles or as the grip
-    pose they put the hand in (`toolsense.control.motor_space`). Each
-    sequence's ``focus`` marks the motion steps where the tool the episode's demonstrator took
-    works in the pot (`work_in_pot`); episodes that do not name their tool get none.
+    pose they put the hand in (`toolsense.control.motor_space`). Each sequence's ``focus`` marks
+    the motion steps where the tool the episode's demonstrator took works in the pot
+    (`work_in_pot`); episodes that do not name their tool get none.
     """
     if motor_source not in MOTOR_SOURCES:
         raise ValueError(f"motor_source: expected one of {', '.join(MOTOR_SOURCES)}, got {motor_source!r}")
@@ -66,4 +66,3 @@ def work_in_pot(ik: ArmIK, commands: np.ndarray, tool: str, stir_steps: int) -> 
     focus = np.zeros(len(commands), dtype=bool)
     focus[stir_steps:] = ik.layout.inside_pot(ik.working_points(commands[stir_steps:], tool))
     return focus
-

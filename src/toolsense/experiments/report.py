@@ -65,7 +65,8 @@ def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
         return []
     entries = result["per_ingredient"]
     recognised = any("nearest_training" in entry for entry in entries.values())
-    lines = ["| ingredient | trials | right tool first | served |" + (" nearest training latent (trials) |" if recognised else ""),
+    lines = ["| ingredient | trials | right tool first | served |"
+             + (" nearest training latent (trials) |" if recognised else ""),
              "|---|---|---|---|" + ("---|" if recognised else "")]
     for key, entry in entries.items():
         taken_for = sorted(entry.get("nearest_training", {}).items(), key=lambda item: (-item[1], item[0]))

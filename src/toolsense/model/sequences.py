@@ -19,10 +19,11 @@ class SequenceArrays:
     """A 10 Hz sensorimotor sequence (T steps) and what it was recorded with.
 
     ``image`` is uint8 (T, H, W, 3) RGB; ``joints`` (T, 7) holds the motor values: 6 for the arm
-    (its joint angles, or the grip pose: ``ModelConfig.motor_space``) and the gripper opening; ``grip`` (T, 1) the grip-strength command; ``force`` (T, 6) the wrist
-    force/torque; ``tactile`` (T, 4) the gripper's touch points. ``ingredient`` and ``amount``
-    label the learned Cs(0) of this sequence; ``name`` identifies the episode. ``focus`` (T,)
-    bool, optional, marks the steps where the task needs the motion most precisely (in the
+    (its joint angles, or the grip pose: ``ModelConfig.motor_space``) and the gripper opening;
+    ``grip`` (T, 1) the grip-strength command; ``force`` (T, 6) the wrist force/torque;
+    ``tactile`` (T, 4) the gripper's touch points. ``ingredient`` and ``amount`` label the
+    learned Cs(0) of this sequence; ``name`` identifies the episode. ``focus`` (T,) bool,
+    optional, marks the steps where the task needs the motion most precisely (in the
     kitchen: the demonstration's tool at work in the pot); ``TrainConfig.mtrnn_focus_weight``
     weighs their errors. It is a training weight derived from the data, not data: the model's
     data fingerprint leaves it out.

@@ -95,31 +95,27 @@ class ArmIK:
         the tolerances is still returned (a path sample a millimetre off is harmless), anything
         worse raises IKError.
         """
-        q = np.zeros(self.model.nq)
-        q[self.arm_qpos] = initial
-        self.configuration.update(q)
-        se3 = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation), target.position)
-        self.task.set_target(se3)
-        for _ in range(max_iterations):
-            error = self.task.compute_error(self.configuration)
-            if np.linalg.norm(error[:3]) < tolerance and np.linalg.norm(error[3:]) < rotation_tolerance:
-                return self.configuration.q[self.arm_qpos].copy()
-            velocity = mink.solve_ik(self.configuration, [self.task, self.posture_task], dt, solver="daqp",
-                                     damping=1e-3, limits=self.limits)
-            self.configuration.integrate_inplace(velocity, dt)
-        error = self.task.compute_error(self.configuration)
-        if np.linalg.norm(error[:3]) < accept * tolerance and np.linalg.norm(error[3:]) < accept * rotation_tolerance:
+        position_error, rotation_error = self._descend(target, initial, max_iterations, dt, tolerance,
+                                                       rotation_tolerance)
+        if position_error < accept * tolerance and rotation_error < accept * rotation_tolerance:
             return self.configuration.q[self.arm_qpos].copy()
         raise IKError(f"grip point cannot reach {np.round(target.position, 3).tolist()}: "
-                      f"residual {np.linalg.norm(error[:3]) * 1000:.1f} mm, {np.linalg.norm(error[3:]):.3f} rad")
+                      f"residual {position_error * 1000:.1f} mm, {rotation_error:.3f} rad")
 
     def track(self, target: Pose, previous: np.ndarray, iterations: int = 30, dt: float = 0.05,
               tolerance: float = 2e-4, rotation_tolerance: float = 2e-3) -> np.ndarray:
         """Arm joint angles moved from ``previous`` toward ``target``: differential IK steps within
         the joint limits, as close as they get in ``iterations``. Never refuses: a control loop
         must send a command every step, even toward a pose the arm cannot quite reach."""
+        self._descend(target, previous, iterations, dt, tolerance, rotation_tolerance)
+        return self.configuration.q[self.arm_qpos].copy()
+
+    def _descend(self, target: Pose, initial: np.ndarray, iterations: int, dt: float, tolerance: float,
+                 rotation_tolerance: float) -> tuple[float, float]:
+        """Differential IK steps from ``initial`` until within tolerance or out of iterations;
+        leaves the result in ``self.configuration`` and returns its (position, rotation) error."""
         q = np.zeros(self.model.nq)
-        q[self.arm_qpos] = previous
+        q[self.arm_qpos] = initial
         self.configuration.update(q)
         se3 = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target.rotation), target.position)
         self.task.set_target(se3)
@@ -130,7 +126,8 @@ class ArmIK:
             velocity = mink.solve_ik(self.configuration, [self.task, self.posture_task], dt, solver="daqp",
                                      damping=1e-3, limits=self.limits)
             self.configuration.integrate_inplace(velocity, dt)
-        return self.configuration.q[self.arm_qpos].copy()
+        error = self.task.compute_error(self.configuration)
+        return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
 
     def solve_near(self, target: Pose, previous: np.ndarray, seeds: list[np.ndarray] | None = None,
                    **kwargs) -> np.ndarray:
