@@ -112,6 +112,10 @@ class ScoopSettings:
     # A deep bed (``deep_bed_ml`` and more) is skimmed instead, the lip ``deep_press`` below the
     # bottom (negative: above it), or it resists the sweep until the fingers give and the ladle
     # is wrenched out (one height for both amounts serves fewer: README, "The model and training").
+    # Skimming lower helps the coarsest grains and costs the others: roasted bran, coffee beans and
+    # dog food at 600 ml, 3 seeds (benchmarks/demo_success.py --amounts 600 --scoop
+    # '{"deep_press": P}') serve 4, 5 and 6 of 9 at P = -10, -5 and 0 mm, bran 0, 2 and 3 of 3, but
+    # at 0 mm dog food and coffee drop the ladle in 2 trials.
     deep_bed_ml: float = 450.0
     deep_press: float = -0.01
     start: float = -0.04  # cup centre at the start of the sweep
