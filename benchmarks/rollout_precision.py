@@ -25,8 +25,8 @@ import toolsense  # noqa: F401
 from toolsense.data.episodes import list_episodes, read_episode
 from toolsense.experiments.datasets import load_sequences
 from toolsense.model import load_model
-from toolsense.world.kinematics import ArmIK, Pose, pose_from_vector
-from toolsense.world.scene import KitchenLayout, working_point
+from toolsense.world.kinematics import ArmIK, Pose, held_tool_point, pose_from_vector
+from toolsense.world.scene import KitchenLayout
 
 
 def grip_poses(ik: ArmIK, motor: np.ndarray, motor_space: str) -> list[Pose]:
@@ -77,9 +77,8 @@ def main() -> None:
         in_pot = ""
         if sequence.focus is not None and sequence.focus.any():
             steps = np.flatnonzero(sequence.focus)  # datum t is predicted at row t - 1
-            offset = working_point(tools[index])
-            offsets = np.array([(a.position + a.rotation @ offset) - (b.position + b.rotation @ offset)
-                                for a, b in zip([poses_ours[k - 1] for k in steps], [poses_recorded[k] for k in steps])])
+            offsets = np.array([held_tool_point(poses_ours[k - 1], tools[index])
+                                - held_tool_point(poses_recorded[k], tools[index]) for k in steps])
             heights.append(1000 * offsets[:, 2].mean())
             by_pair.setdefault((sequence.ingredient, sequence.amount), []).append(
                 (1000 * np.median(np.linalg.norm(offsets, axis=1)), heights[-1]))

@@ -114,8 +114,7 @@ class ClosedLoop:
         self.cae = config.cae
         self.motor_space = config.motor_space
         self._closed = False  # the gripper latch (see ``LoopSettings.close_below``)
-        self._ik: dict[KitchenLayout, ArmIK] = {}  # for a ``grip_pose`` motor space
-        self._arm_ik: ArmIK | None = None  # the one `use_layout` chose
+        self._arm_ik: ArmIK | None = None  # for a ``grip_pose`` motor space: the one `use_layout` chose
 
     def check_world(self, kitchen: Kitchen) -> None:
         config = kitchen.config
@@ -127,10 +126,8 @@ class ClosedLoop:
 
     def use_layout(self, layout: KitchenLayout) -> None:
         """Take the arm of ``layout`` for the conversions of a ``grip_pose`` motor space (`run` does)."""
-        if self.motor_space != "joints":
-            if layout not in self._ik:
-                self._ik[layout] = ArmIK(layout)
-            self._arm_ik = self._ik[layout]
+        if self.motor_space != "joints" and (self._arm_ik is None or self._arm_ik.layout != layout):
+            self._arm_ik = ArmIK(layout)
 
     def io_rows(self, observations: list[Observation], commands: list[np.ndarray]) -> np.ndarray:
         """The (T, io) matrix in the model's layout: CAE features and scaled data.

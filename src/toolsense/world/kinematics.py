@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot, tool_rotation, working_point
+from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot, working_point
 
 
 class IKError(RuntimeError):
@@ -29,21 +29,26 @@ class Pose:
     rotation: np.ndarray
 
 
-# Grip poses as vectors measure the hand's rotation from the upright hand of the stirring (tilt 0,
-# yaw 0): every tilt the tasks use stays well within 180 deg of it, where rotation vectors are smooth.
-GRIP_REFERENCE = tool_rotation(0.0, 0.0)
-
-
 def pose_vector(pose: Pose) -> np.ndarray:
-    """(6,): the grip point's position (m) and the rotation vector (rad) from `GRIP_REFERENCE`."""
-    rotation = Rotation.from_matrix(GRIP_REFERENCE.T @ pose.rotation).as_rotvec()
-    return np.concatenate([pose.position, rotation])
+    """(6,): the grip point's position (m) and its rotation vector (rad) in the world frame.
+
+    The world frame is the upright hand of the stirring (``tool_rotation(0, 0)`` is the
+    identity), and every tilt the tasks use stays well within 180 deg of it, where rotation
+    vectors are smooth.
+    """
+    return np.concatenate([pose.position, Rotation.from_matrix(pose.rotation).as_rotvec()])
 
 
 def pose_from_vector(vector: np.ndarray) -> Pose:
     """Inverse of `pose_vector`."""
     vector = np.asarray(vector, dtype=np.float64)
-    return Pose(vector[:3].copy(), GRIP_REFERENCE @ Rotation.from_rotvec(vector[3:6]).as_matrix())
+    return Pose(vector[:3].copy(), Rotation.from_rotvec(vector[3:6]).as_matrix())
+
+
+def held_tool_point(pose: Pose, tool: str) -> np.ndarray:
+    """World position of ``tool``'s working point (cup or blade centre) in a hand at ``pose``,
+    held the way the rack presents it."""
+    return pose.position + pose.rotation @ working_point(tool)
 
 
 def build_robot_model(layout: KitchenLayout) -> mujoco.MjModel:
@@ -82,9 +87,8 @@ class ArmIK:
     def working_points(self, arm_targets: np.ndarray, tool: str) -> np.ndarray:
         """(steps, 3) world positions of ``tool``'s working point (cup or blade centre) if held as
         the rack presents it, at each row's first 6 values (arm joint angles)."""
-        offset = working_point(tool)
-        poses = [self.forward(np.asarray(row[:6], dtype=np.float64)) for row in arm_targets]
-        return np.array([pose.position + pose.rotation @ offset for pose in poses]).reshape(-1, 3)
+        return np.array([held_tool_point(self.forward(np.asarray(row[:6], dtype=np.float64)), tool)
+                         for row in arm_targets]).reshape(-1, 3)
 
     def solve(self, target: Pose, initial: np.ndarray, *, tolerance: float = 1e-3,
               rotation_tolerance: float = 1e-2, max_iterations: int = 300, dt: float = 0.05,
