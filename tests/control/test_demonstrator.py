@@ -50,6 +50,18 @@ def test_choices_follow_the_ingredient(catalogue, world):
     assert set(VARIANTS) == {"correct", "wrong_tool", "weak_grip", "wrong_tilt"}
 
 
+def test_the_lip_skims_a_deep_bed_lower_when_it_is_light(catalogue, world):
+    from toolsense.world.scripted import ScoopSettings
+    scoop = ScoopSettings()
+    assert scoop.press_for(300, 0.85) == scoop.press > 0  # a shallow bed: pressed onto the bottom
+    assert scoop.press_for(600, 0.85) == scoop.deep_press < scoop.light_press < 0  # skimmed above it
+    assert scoop.press_for(600, 0.30) == scoop.light_press
+    lip = {name: Demonstrator(np.random.default_rng(0)).choose(Kitchen(catalogue[name], 600, world)).lip_press_mm
+           for name in ("rice", "dog food", "roasted bran", "coffee beans")}
+    assert lip["rice"] == lip["dog food"] == 1000 * scoop.deep_press
+    assert lip["roasted bran"] == lip["coffee beans"] == 1000 * scoop.light_press
+
+
 def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, world):
     from toolsense.control.demonstrator import block_slide
     from toolsense.world.scripted import SlideSettings

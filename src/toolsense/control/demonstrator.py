@@ -208,7 +208,7 @@ class Demonstrator:
         return DemoChoices(self.variant, tool, round(grip, 2), round(expected_load_g(kitchen), 1), round(dig, 2),
                            round(carry, 2), round(pour, 2), round(pour_yaw, 2), round(float(start[0]), 4), round(float(start[1]), 4),
                            round(float(end[0]), 4), round(float(end[1]), 4), round(math.degrees(yaw), 2),
-                           1000.0 * self.scoop.press_for(kitchen.amount), target,
+                           1000.0 * self.scoop.press_for(kitchen.amount, kitchen.ingredient.bulk_density), target,
                            round(float(rng.uniform(0.93, 1.07)), 3))
 
     def _aim_slide(self, kitchen: Kitchen, choices: DemoChoices, rank: int) -> DemoChoices:

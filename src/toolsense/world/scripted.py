@@ -112,12 +112,16 @@ class ScoopSettings:
     # A deep bed (``deep_bed_ml`` and more) is skimmed instead, the lip ``deep_press`` below the
     # bottom (negative: above it), or it resists the sweep until the fingers give and the ladle
     # is wrenched out (one height for both amounts serves fewer: README, "The model and training").
-    # Skimming lower helps the coarsest grains and costs the others: roasted bran, coffee beans and
-    # dog food at 600 ml, 3 seeds (benchmarks/demo_success.py --amounts 600 --scoop
-    # '{"deep_press": P}') serve 4, 5 and 6 of 9 at P = -10, -5 and 0 mm, bran 0, 2 and 3 of 3, but
-    # at 0 mm dog food and coffee drop the ladle in 2 trials.
     deep_bed_ml: float = 450.0
     deep_press: float = -0.01
+    # A light deep bed (``light_bed_density`` g/ml and less) drags less on the cup, so it is skimmed
+    # lower, ``light_press``: roasted bran (0.30 g/ml) and coffee beans (0.40) at 600 ml, 9 seeds
+    # (benchmarks/demo_success.py --seeds 9 --amounts 600 --scoop '{"deep_press": P}') serve 7 of
+    # 18 at P = -10 mm and 14 at -5 mm (bran 2 and 8 of 9). Dog food (0.45 g/ml) gains nothing
+    # lower: at 3 seeds (``--ingredients "roasted bran,coffee beans,dog food"``) P = -10, -5 and 0
+    # mm serve it in 2, 0 and 2 of 3 trials, dropping the ladle in 1, 2 and 1.
+    light_bed_density: float = 0.42
+    light_press: float = -0.005
     start: float = -0.04  # cup centre at the start of the sweep
     end: float = 0.04  # ... and at its end: near the far wall, which stops what the cup pushes ahead
     rise: float = 0.03  # the lip rises this much while the cup turns up ...
@@ -126,9 +130,11 @@ class ScoopSettings:
     turn_seconds: float = 2.4
     sweep_seconds: float = 3.0
 
-    def press_for(self, amount_ml: float) -> float:
-        """How far below the pot's bottom the lip is aimed for a bed of ``amount_ml``."""
-        return self.deep_press if amount_ml >= self.deep_bed_ml else self.press
+    def press_for(self, amount_ml: float, bulk_density: float) -> float:
+        """How far below the pot's bottom the lip is aimed for ``amount_ml`` of a bed this dense (g/ml)."""
+        if amount_ml < self.deep_bed_ml:
+            return self.press
+        return self.light_press if bulk_density <= self.light_bed_density else self.deep_press
 
 
 @dataclass(frozen=True)
