@@ -116,10 +116,10 @@ class ScoopSettings:
     deep_press: float = -0.01
     # A light deep bed (``light_bed_density`` g/ml and less) drags less on the cup, so it is skimmed
     # lower, ``light_press``: roasted bran (0.30 g/ml) and coffee beans (0.40) at 600 ml, 9 seeds
-    # (benchmarks/demo_success.py --seeds 9 --amounts 600 --scoop '{"deep_press": P}') serve 7 of
+    # (benchmarks/demo_success.py --seeds 9 --amounts 600 --scoop '{"light_press": P}') serve 7 of
     # 18 at P = -10 mm and 14 at -5 mm (bran 2 and 8 of 9). Dog food (0.45 g/ml) gains nothing
-    # lower: at 3 seeds (``--ingredients "roasted bran,coffee beans,dog food"``) P = -10, -5 and 0
-    # mm serve it in 2, 0 and 2 of 3 trials, dropping the ladle in 1, 2 and 1.
+    # lower: at 3 seeds (``--ingredients "dog food" --scoop '{"deep_press": P}'``) P = -10, -5 and
+    # 0 mm serve it in 2, 0 and 2 of 3 trials, dropping the ladle in 1, 2 and 1.
     light_bed_density: float = 0.42
     light_press: float = -0.005
     start: float = -0.04  # cup centre at the start of the sweep
