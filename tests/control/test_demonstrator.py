@@ -83,3 +83,13 @@ def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, wo
     assert near[1] - wall[1] > 0.01  # from the wall, the slide starts further back
     narrow = Demonstrator(np.random.default_rng(0), slide=SlideSettings(yaw_range_deg=(-15.0, 15.0))).plan(bread)[1]
     assert abs(narrow.yaw_deg) <= 18.0
+    # backing off the wall moves where the blade tips up, and only that, against the slide's direction
+    choices = Demonstrator(np.random.default_rng(0)).choose(bread)
+    choices = Demonstrator(np.random.default_rng(0))._aim_slide(bread, choices, rank=0)
+    tip_ups = [Demonstrator(np.random.default_rng(0), slide=SlideSettings(back_off=b)).segments(bread, choices)
+               for b in (0.0, 0.02)]
+    moved = [k for k, (a, b) in enumerate(zip(*tip_ups)) if not np.allclose(a.pose.position, b.pose.position)]
+    assert moved and moved[0] == 3  # over the pot, down, slide: unchanged
+    yaw = np.radians(choices.yaw_deg)
+    shift = tip_ups[1][3].pose.position - tip_ups[0][3].pose.position
+    assert np.allclose(shift[:2], -0.02 * np.array([-np.sin(yaw), np.cos(yaw)]), atol=1e-9)

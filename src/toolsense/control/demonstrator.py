@@ -252,9 +252,10 @@ class Demonstrator:
                 low(2.5, c.approach_x, c.approach_y, rim + 0.03, dig, yaw),  # over the pot, lined up
                 low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
                 low(3.0, c.end_x, c.end_y, press, dig, yaw),  # slide under the block, against the wall
-                low(1.2, c.end_x, c.end_y, bottom + 0.01, tip, yaw),  # tip up
             ]
-            end_x, end_y = c.end_x, c.end_y
+            end_x = c.end_x + math.sin(yaw) * self.slide.back_off  # backed off the wall while tipping up
+            end_y = c.end_y - math.cos(yaw) * self.slide.back_off
+            out.append(low(1.2, end_x, end_y, bottom + 0.01, tip, yaw))  # tip up
         lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])
         out.append(wp(1.8, *lifted, carry, yaw if tool == "turner" else 0.0))
         if tool == "turner" and abs(yaw) > 1e-6:  # face the bowl again before carrying the load there

@@ -164,7 +164,9 @@ class SlideSettings:
     (``--ingredients "bacon,corn,bread,plain bread,croissant,tofu" --slide '{"yaw_cost": C}'``),
     30 of 36 served at 0.0005 m/rad, 27 at 0.01, 25 at 0.03. ``from_wall``: the same run with
     ``'{"from_wall": true}'`` serves 19 of 36 (corn 0 of 6): a block pushed across the pot gets on
-    the blade less often than one the blade starts just short of.
+    the blade less often than one the blade starts just short of. ``back_off``: backing off the
+    wall by 1 or 2 cm while tipping up, so that a block longer than the blade clears the wall on
+    the way up (``'{"back_off": 0.01}'``), serves 27 and 25 of the 36 instead of 30.
     """
 
     yaw_range_deg: tuple[float, float] = (-120.0, 180.0)
@@ -174,6 +176,8 @@ class SlideSettings:
     # Start with the heel at the near wall wherever the block lies along the slide (the blade then
     # pushes it to the far wall), instead of with the tip 6 mm short of the block.
     from_wall: bool = False
+    # m the blade backs off the far wall while it tips up (0: it tips up against the wall).
+    back_off: float = 0.0
 
     def yaws(self) -> np.ndarray:
         """The candidate directions (rad)."""
