@@ -74,3 +74,25 @@ def test_the_perturbed_plan_is_the_one_executed(catalogue, world):
     perturbed = demonstration_trial(kitchen, SEED, perturb=off_by)[0]
     assert plain.success and not perturbed.success
     kitchen.close()
+
+
+def test_a_policy_stepped_through_the_environment_is_judged_as_a_trial_is():
+    import gymnasium as gym
+    import numpy as np
+
+    from toolsense.control.demonstrator import Demonstrator
+    from toolsense.world import ENV_ID
+
+    config = world_preset("quick").replace(stir_steps=30)
+    env = gym.make(ENV_ID, config=config)
+    env.reset(seed=SEED, options={"ingredient": "bacon", "amount": 1})
+    unwrapped = env.unwrapped
+    for t in range(config.stir_steps):
+        env.step(unwrapped.stir_action(t))
+    actions, _ = Demonstrator(np.random.default_rng(7)).plan(unwrapped.kitchen)
+    for action in actions:
+        _, _, _, truncated, info = env.step(action)
+    assert truncated
+    record, _ = demonstration_trial(unwrapped.kitchen, info["world_seed"], rng=np.random.default_rng(7))
+    assert record.success and info["stages"] == record.to_dict()
+    env.close()

@@ -39,6 +39,10 @@ def test_episode_runs_both_parts_and_reports_ground_truth(env):
     assert truncated and info["phase"] == "motion"
     assert info["tool_positions"]["spatula"][2] < 0.2  # the spatula was taken away in the gap
     assert set(info["location_counts"]) >= {"pot", "bowl", "ladle", "turner", "spilled"}
+    # the judge watched the motion part: still stirring grasps no tool
+    assert info["stages"]["failure"] == "tool_selection: no tool was grasped" and not info["stages"]["success"]
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step(action)
 
 
 def test_unknown_reset_option_and_ingredient_are_refused(env):

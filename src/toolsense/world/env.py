@@ -4,7 +4,10 @@ One episode is the paper's task: ``stir_steps`` steps of active perception (the 
 send ``stir_action(t)``, the world's fixed stirring motion), then the spatula is taken away
 (the unrecorded gap, done by the environment itself), then ``motion_steps`` steps of motion
 generation. The episode is truncated after both parts; success is judged from ``info``, not
-from a reward (reward is always 0: the paper's task has stage verdicts, not a return).
+from a reward (reward is always 0: the paper's task has stage verdicts, not a return). The
+environment runs the four-stage judge over the motion part itself, so any policy stepped through
+it gets the same verdicts as the project's own trials: the last step's ``info["stages"]`` is the
+trial's stage record (``toolsense.world.judge.StageRecord.to_dict``).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from gymnasium import spaces
 
 from .config import WorldConfig, world_preset
 from .ingredients import Catalogue, default_catalogue
+from .judge import TrialMonitor
 from .kitchen import ACTION_SIZE, Kitchen, Observation
 from .scene import FINGER_MAX_TRAVEL, NEXTAGE_ARM, KitchenLayout
 
@@ -44,6 +48,8 @@ class KitchenEnv(gym.Env):
         self._kitchens: dict[tuple[str, float], Kitchen] = {}
         self.kitchen: Kitchen | None = None
         self._last: Observation | None = None
+        self._monitor: TrialMonitor | None = None
+        self._world_seed = 0
         self._t = 0
 
         h, w = self.config.image_height, self.config.image_width
@@ -91,6 +97,7 @@ class KitchenEnv(gym.Env):
         info["ingredient"] = self.kitchen.ingredient.name
         info["amount"] = self.kitchen.amount
         info["right_tool"] = self.kitchen.ingredient.best_tool
+        info["world_seed"] = self._world_seed  # Kitchen.reset(world_seed) starts this trial again
         return info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -104,8 +111,9 @@ class KitchenEnv(gym.Env):
             amount = self.default_amount if ingredient == self.default_ingredient else self.catalogue[ingredient].amounts[-1]
         self.kitchen = self._kitchen_for(ingredient, amount)
         # The world's own seed comes from the env's generator, so reset(seed=s) fixes the trial.
-        world_seed = int(self.np_random.integers(0, 2**31 - 1))
-        self._last = self.kitchen.reset(world_seed)
+        self._world_seed = int(self.np_random.integers(0, 2**31 - 1))
+        self._last = self.kitchen.reset(self._world_seed)
+        self._monitor = None
         self._t = 0
         return self._obs(self._last), self._info()
 
@@ -118,12 +126,20 @@ class KitchenEnv(gym.Env):
     def step(self, action):
         if self.kitchen is None:
             raise RuntimeError("call reset() first")
+        if self._t >= self.config.episode_steps:
+            raise RuntimeError("the episode is over (truncated): call reset()")
         self._last = self.kitchen.step(np.asarray(action, dtype=np.float64))
         self._t += 1
+        if self._monitor is not None:
+            self._monitor.observe()
         if self._t == self.config.stir_steps:
             self.kitchen.remove_spatula()
+            self._monitor = TrialMonitor(self.kitchen)  # judges the motion part, as every trial is
         truncated = self._t >= self.config.episode_steps
-        return self._obs(self._last), 0.0, False, truncated, self._info()
+        info = self._info()
+        if truncated and self._monitor is not None:
+            info["stages"] = self._monitor.verdict().to_dict()
+        return self._obs(self._last), 0.0, False, truncated, info
 
     def render(self):
         if self._last is None:
