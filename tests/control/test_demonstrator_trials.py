@@ -9,11 +9,13 @@ property's doing, not a broken world.
 
 from __future__ import annotations
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
 import toolsense  # noqa: F401
-from toolsense.control.demonstrator import demonstration_trial
-from toolsense.world import Kitchen, default_catalogue, world_preset
+from toolsense.control.demonstrator import Demonstrator, demonstration_trial
+from toolsense.world import ENV_ID, Kitchen, default_catalogue, world_preset
 from toolsense.world.judge import StageRecord
 
 SEED = 0
@@ -77,12 +79,6 @@ def test_the_perturbed_plan_is_the_one_executed(catalogue, world):
 
 
 def test_a_policy_stepped_through_the_environment_is_judged_as_a_trial_is():
-    import gymnasium as gym
-    import numpy as np
-
-    from toolsense.control.demonstrator import Demonstrator
-    from toolsense.world import ENV_ID
-
     config = world_preset("quick").replace(stir_steps=30)
     env = gym.make(ENV_ID, config=config)
     env.reset(seed=SEED, options={"ingredient": "bacon", "amount": 1})
