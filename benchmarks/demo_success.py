@@ -9,7 +9,9 @@ Every trial: reset with the seed, the fixed stirring, the gap, then the demonstr
 part, watched by the four-stage judge (``toolsense.world.judge``: right tool first, lifted off the
 rack and held to the end, more than 50 ml or at least 1 block on the tool when it leaves the pot
 and in the bowl at the end, at most 30 ml / 0 blocks spilled). Prints each trial's figures and
-the first stage that failed, then success per ingredient and variant. Every ingredient runs at
+the first stage that failed, then success per ingredient and variant, and the weak grip's on the
+heaviest expected loads (``--heavy-g``, 90 g: one ladleful or the heaviest block), the loads it is
+meant to lose. Every ingredient runs at
 both amounts by default; the catalogue declares the amounts each is used at (the trained ones at
 both, the untrained at 600 ml or 1 block, as in the paper's experiments), and the summary counts
 those trials apart as well (``--amounts catalogue`` runs only them). ``--joint-error RAD`` adds
@@ -37,6 +39,7 @@ import numpy as np  # noqa: E402
 import toolsense  # noqa: E402,F401
 from toolsense.world import Kitchen, default_catalogue  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
+from toolsense.control.demonstrator import expected_load_g  # noqa: E402
 from toolsense.world.scripted import ScoopSettings, SlideSettings  # noqa: E402
 from overrides import layout_from, scoop_settings, slide_settings, world_from  # noqa: E402
 
@@ -67,11 +70,21 @@ def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.
             "failure": record.failure}
 
 
+def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
+    """Success of ``variant`` on the trials whose expected load (one ladleful or the heaviest block)
+    is ``heavy_g`` grams or more: what the weak grip is meant to fail on."""
+    heavy = [r for r in rows if r["variant"] == variant and r["load_g"] >= heavy_g]
+    names = sorted({r["ingredient"] for r in heavy})
+    return (f"{variant} on the loads of {heavy_g:g} g and more ({', '.join(names) or 'none'}): "
+            f"{sum(r['success'] for r in heavy)}/{len(heavy)} succeed")
+
+
 def _job(args: tuple) -> list[dict]:
     name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text = args
     kitchen = Kitchen(default_catalogue()[name], amount, world_from(preset, world_text).replace(render=False),
                       layout_from(layout_text))
     scoop, slide = scoop_settings(scoop_text), slide_settings(slide_text)
+    load = expected_load_g(kitchen)
     out = []
     for variant in variants:
         for seed in seeds:
@@ -80,7 +93,7 @@ def _job(args: tuple) -> list[dict]:
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
-            out.append({"ingredient": name, "amount": amount, "variant": variant, "seed": seed, **row})
+            out.append({"ingredient": name, "amount": amount, "variant": variant, "seed": seed, "load_g": load, **row})
     kitchen.close()
     return out
 
@@ -99,6 +112,8 @@ def main() -> None:
     parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt, entry_tip in degrees)")
     parser.add_argument("--slide", default="{}", help="SlideSettings fields as JSON (yaw_range_deg)")
     parser.add_argument("--world", default="{}", help="WorldConfig fields as JSON over the preset (wrist_spring)")
+    parser.add_argument("--heavy-g", type=float, default=90.0,
+                        help="g: the weak grip's success is also counted on the expected loads this heavy and more")
     args = parser.parse_args()
     layout_from(args.layout)  # refuse a bad setting before any simulation
     scoop_settings(args.scoop)
@@ -141,6 +156,8 @@ def main() -> None:
         declared = [r for r in sel if r["amount"] in catalogue[r["ingredient"]].amounts]
         print(f"{v}: {sum(r['success'] for r in sel)}/{len(sel)} succeed; at the amounts the catalogue declares "
               f"(those the experiments use): {sum(r['success'] for r in declared)}/{len(declared)}")
+    if "weak_grip" in variants:
+        print(heavy_load_line(rows, "weak_grip", args.heavy_g))
 
 
 if __name__ == "__main__":
