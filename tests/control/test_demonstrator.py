@@ -93,3 +93,7 @@ def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, wo
     yaw = np.radians(choices.yaw_deg)
     shift = tip_ups[1][3].pose.position - tip_ups[0][3].pose.position
     assert np.allclose(shift[:2], -0.02 * np.array([-np.sin(yaw), np.cos(yaw)]), atol=1e-9)
+    # a slower turn back toward the bowl lasts longer the further the slide faced away
+    turns = [sum(segment.duration for segment in Demonstrator(np.random.default_rng(0), slide=SlideSettings(
+        turn_back_seconds_per_rad=rate)).segments(bread, choices)) for rate in (0.0, 1.0)]
+    assert abs(yaw) > 0.01 and np.isclose(turns[1] - turns[0], abs(yaw) * choices.speed)

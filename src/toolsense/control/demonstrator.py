@@ -259,7 +259,9 @@ class Demonstrator:
         lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])
         out.append(wp(1.8, *lifted, carry, yaw if tool == "turner" else 0.0))
         if tool == "turner" and abs(yaw) > 1e-6:  # face the bowl again before carrying the load there
-            out += turn_in_place(tool, lifted, g, 1.0 * s, (carry, carry), (yaw, 0.0), steps=4)
+            turn = self.slide.turn_back_seconds + self.slide.turn_back_seconds_per_rad * abs(yaw)
+            steps = max(4, int(math.ceil(abs(yaw) / math.radians(30.0)))) if self.slide.turn_back_seconds_per_rad else 4
+            out += turn_in_place(tool, lifted, g, turn * s, (carry, carry), (yaw, 0.0), steps=steps)
         bx, by = lay.bowl_center
         table = lay.table_height
         pour_yaw = math.radians(c.pour_yaw_deg)

@@ -167,6 +167,9 @@ class SlideSettings:
     the blade less often than one the blade starts just short of. ``back_off``: backing off the
     wall by 1 or 2 cm while tipping up, so that a block longer than the blade clears the wall on
     the way up (``'{"back_off": 0.01}'``), serves 27 and 25 of the 36 instead of 30.
+    ``turn_back_seconds_per_rad``: turning back toward the bowl more slowly the further the slide
+    faced away (``'{"turn_back_seconds_per_rad": 0.5}'`` and ``1.0``, 80 and 88 s) serves 30 of 36
+    either way, as the one-second turn does.
     """
 
     yaw_range_deg: tuple[float, float] = (-120.0, 180.0)
@@ -178,6 +181,10 @@ class SlideSettings:
     from_wall: bool = False
     # m the blade backs off the far wall while it tips up (0: it tips up against the wall).
     back_off: float = 0.0
+    # Lifted, the turner turns back to face the bowl in this many seconds, plus this many per
+    # radian it turns (then in steps of at most 30 deg).
+    turn_back_seconds: float = 1.0
+    turn_back_seconds_per_rad: float = 0.0
 
     def yaws(self) -> np.ndarray:
         """The candidate directions (rad)."""
