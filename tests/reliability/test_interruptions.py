@@ -114,12 +114,17 @@ def test_a_study_resumes_to_byte_identical_records(tmp_path):
     resumed, reference = tmp_path / "resumed", tmp_path / "reference"
     command = [*CLI, "evaluate", "--model", str(model_dir), "--trials", "rice", "--seeds", "2", "--conditions", "mean",
                "--preset", "tiny", "--workers", "1", "--out"]
-    _kill_when([*command, str(resumed)], lambda: len(list((resumed / "mean").glob("*.json"))) >= 1)
-    assert len(list((resumed / "mean").glob("*.json"))) < 4
+    def records(study: Path) -> list[str]:  # final names only: a killed writer may leave its temporary file
+        return sorted(p.name for p in (study / "mean").glob("*.json") if not p.name.startswith("."))
+
+    _kill_when([*command, str(resumed)], lambda: len(records(resumed)) >= 1)
+    assert len(records(resumed)) < 4
     _run([*command, str(resumed)])
     _run([*command, str(reference)])
-    names = sorted(p.name for p in (reference / "mean").glob("*.json"))
-    assert len(names) == 4 and sorted(p.name for p in (resumed / "mean").glob("*.json")) == names
+    names = records(reference)
+    assert len(names) == 4 and records(resumed) == names
     for name in names:
         assert (resumed / "mean" / name).read_bytes() == (reference / "mean" / name).read_bytes(), name
-    assert not list((resumed / "mean").glob(".*part*"))
+    # whatever the kill interrupted stays a hidden temporary file, never under a record's name
+    assert all(p.name.startswith(".") and ".part" in p.name
+               for p in (resumed / "mean").iterdir() if p.name not in names)

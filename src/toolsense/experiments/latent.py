@@ -68,6 +68,8 @@ def found_latents(study: Path, condition: str = "fast") -> tuple[np.ndarray, lis
     """Cs(0) and facts of every valid trial recorded under ``study/condition``."""
     points, facts = [], []
     for path in sorted((study / condition).glob("*.json")):
+        if path.name.startswith("."):  # a writer's temporary file (``atomic_path``), never a record
+            continue
         try:
             record = json.loads(path.read_text())
         except (OSError, ValueError):
