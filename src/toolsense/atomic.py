@@ -13,6 +13,12 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def finished_files(folder: str | Path, pattern: str) -> list[Path]:
+    """Files in ``folder`` matching ``pattern``, sorted, without `atomic_path`'s hidden temporary
+    files (a writer killed mid-write leaves one; pathlib's glob matches hidden names too)."""
+    return sorted(p for p in Path(folder).glob(pattern) if not p.name.startswith("."))
+
+
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; on success rename it onto ``path``."""

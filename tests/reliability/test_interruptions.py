@@ -23,6 +23,7 @@ import torch
 
 import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
+from toolsense.atomic import finished_files
 from toolsense.data.episodes import list_episodes, read_episode
 from toolsense.model import save_model
 
@@ -115,7 +116,7 @@ def test_a_study_resumes_to_byte_identical_records(tmp_path):
     command = [*CLI, "evaluate", "--model", str(model_dir), "--trials", "rice", "--seeds", "2", "--conditions", "mean",
                "--preset", "tiny", "--workers", "1", "--out"]
     def records(study: Path) -> list[str]:  # final names only: a killed writer may leave its temporary file
-        return sorted(p.name for p in (study / "mean").glob("*.json") if not p.name.startswith("."))
+        return [p.name for p in finished_files(study / "mean", "*.json")]
 
     _kill_when([*command, str(resumed)], lambda: len(records(resumed)) >= 1)
     assert len(records(resumed)) < 4

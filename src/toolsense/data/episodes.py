@@ -30,7 +30,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from ..atomic import atomic_path
+from ..atomic import atomic_path, finished_files
 from ..messages import finite_number, first_line, shown, shown_name
 
 FORMAT_VERSION = 1
@@ -311,4 +311,4 @@ def list_episodes(folder: str | Path) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise DatasetError(f"{folder}: not a dataset folder")
-    return sorted(p for p in folder.glob("*.h5") if not p.name.startswith("."))
+    return finished_files(folder, "*.h5")

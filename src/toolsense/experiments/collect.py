@@ -19,7 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..atomic import atomic_path
+from ..atomic import atomic_path, finished_files
 from ..data.episodes import DatasetError, episode_name, read_episode, write_episode
 from ..data.recording import MotionPlanner, record_episode
 from ..world import Kitchen, default_catalogue, world_preset
@@ -195,7 +195,7 @@ def _write_manifest(out: Path, settings: CollectSettings, specs: list[EpisodeSpe
     manifest = {
         "settings": asdict(settings),
         "planned": [spec.name for spec in specs],
-        "complete": sorted(p.stem for p in out.glob("*.h5") if not p.name.startswith(".")),
+        "complete": [p.stem for p in finished_files(out, "*.h5")],
         "episodes": [previous[name] for name in sorted(previous)],
     }
     with atomic_path(manifest_path) as tmp:

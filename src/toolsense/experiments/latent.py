@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from sklearn.decomposition import PCA
 
-from ..atomic import atomic_path
+from ..atomic import atomic_path, finished_files
 from ..model.trained import TrainedModel
 from ..world import default_catalogue
 
@@ -67,9 +67,7 @@ def threshold_separability(values: np.ndarray, labels: np.ndarray) -> float:
 def found_latents(study: Path, condition: str = "fast") -> tuple[np.ndarray, list[dict[str, Any]]]:
     """Cs(0) and facts of every valid trial recorded under ``study/condition``."""
     points, facts = [], []
-    for path in sorted((study / condition).glob("*.json")):
-        if path.name.startswith("."):  # a writer's temporary file (``atomic_path``), never a record
-            continue
+    for path in finished_files(study / condition, "*.json"):
         try:
             record = json.loads(path.read_text())
         except (OSError, ValueError):
