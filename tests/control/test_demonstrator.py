@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import toolsense  # noqa: F401
-from toolsense.control.demonstrator import VARIANTS, Demonstrator, demonstrator_planner, grip_for
+from toolsense.control.demonstrator import VARIANTS, Demonstrator, demonstrator_planner, grip_for, slide_direction
 from toolsense.world import Kitchen, default_catalogue, world_preset
 
 
@@ -71,7 +71,7 @@ def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, wo
     block = bread.ingredient_positions()[0, :2]
     for settings in (SlideSettings(), SlideSettings(yaw_cost=1.0)):
         target, start, end, yaw = block_slide(bread, np.random.default_rng(0), slide=settings)
-        direction = np.array([-np.sin(yaw), np.cos(yaw)])
+        direction = slide_direction(yaw)
         assert target == 0
         assert (block - start) @ direction > 0.02  # the blade starts short of the block ...
         assert (end - block) @ direction > -0.01  # ... and its centre ends about under it or beyond
@@ -92,7 +92,7 @@ def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, wo
     assert moved and moved[0] == 3  # over the pot, down, slide: unchanged
     yaw = np.radians(choices.yaw_deg)
     shift = tip_ups[1][3].pose.position - tip_ups[0][3].pose.position
-    assert np.allclose(shift[:2], -0.02 * np.array([-np.sin(yaw), np.cos(yaw)]), atol=1e-9)
+    assert np.allclose(shift[:2], -0.02 * slide_direction(yaw), atol=1e-9)
     # a slower turn back toward the bowl lasts longer the further the slide faced away
     turns = [sum(segment.duration for segment in Demonstrator(np.random.default_rng(0), slide=SlideSettings(
         turn_back_seconds_per_rad=rate)).segments(bread, choices)) for rate in (0.0, 1.0)]

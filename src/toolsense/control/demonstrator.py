@@ -102,6 +102,11 @@ def _yaw_of(quat: np.ndarray) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def slide_direction(yaw: float) -> np.ndarray:
+    """Unit (x, y) direction a turner at ``yaw`` slides in: along its blade, +y at yaw 0."""
+    return np.array([-math.sin(yaw), math.cos(yaw)])
+
+
 def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
                 slide: SlideSettings = SlideSettings()) -> tuple[int, np.ndarray, np.ndarray, float]:
     """(block, start, end, yaw) of the turner's slide: blade-centre positions (x, y) and tool yaw.
@@ -127,7 +132,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
         long_axis = np.array([math.cos(block_yaw), math.sin(block_yaw)])
         short_axis = np.array([-long_axis[1], long_axis[0]])
         for yaw in slide.yaws():
-            direction = np.array([-math.sin(yaw), math.cos(yaw)])
+            direction = slide_direction(yaw)
             half_extent = 0.5 * (sx * abs(long_axis @ direction) + sy * abs(short_axis @ direction))
             along = float(offset @ direction)
             side = abs(float(offset @ np.array([direction[1], -direction[0]]))) + width / 2
@@ -145,7 +150,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     candidates.sort(key=lambda candidate: candidate[0])
     _, target, yaw, heel, tip_end, perpendicular = candidates[min(rank, len(candidates) - 1)]
     yaw += math.radians(rng.uniform(-3.0, 3.0))
-    direction = np.array([-math.sin(yaw), math.cos(yaw)])
+    direction = slide_direction(yaw)
     start = centre + perpendicular + direction * (heel + length / 2 + rng.uniform(0.0, 0.003))
     end = centre + perpendicular + direction * (tip_end - length / 2)
     return target, start, end, yaw
@@ -253,8 +258,7 @@ class Demonstrator:
                 low(2.0, c.approach_x, c.approach_y, press, dig, yaw),  # blade down on the bottom
                 low(3.0, c.end_x, c.end_y, press, dig, yaw),  # slide under the block, against the wall
             ]
-            end_x = c.end_x + math.sin(yaw) * self.slide.back_off  # backed off the wall while tipping up
-            end_y = c.end_y - math.cos(yaw) * self.slide.back_off
+            end_x, end_y = np.array([c.end_x, c.end_y]) - self.slide.back_off * slide_direction(yaw)  # off the wall
             out.append(low(1.2, end_x, end_y, bottom + 0.01, tip, yaw))  # tip up
         lifted = np.array([end_x, end_y, bottom + CARRY_HEIGHT])
         out.append(wp(1.8, *lifted, carry, yaw if tool == "turner" else 0.0))
@@ -350,4 +354,4 @@ def demonstrator_planner(rng: np.random.Generator, variant: str = "correct") -> 
 
 __all__ = ["DemoChoices", "Demonstrator", "VARIANTS", "block_slide", "demonstration_trial", "demonstrator_planner",
            "expected_load_g",
-           "grip_for"]
+           "grip_for", "slide_direction"]
