@@ -24,22 +24,22 @@ import numpy as np
 
 from toolsense.world.scene import LADLE_CUP_DEPTH, LADLE_CUP_RADIUS, LADLE_FLARE, KitchenLayout
 
+RIM_RADIUS = LADLE_CUP_RADIUS + LADLE_CUP_DEPTH * math.tan(LADLE_FLARE)  # the flared walls' top
+
 
 def cup_interior(samples: int, rng: np.random.Generator) -> tuple[np.ndarray, float]:
     """Points uniform in the cup's interior (cup frame: bottom at z = 0, opening along +z) and its volume (m^3)."""
-    top = LADLE_CUP_RADIUS + LADLE_CUP_DEPTH * math.tan(LADLE_FLARE)
-    box = rng.uniform([-top, -top, 0.0], [top, top, LADLE_CUP_DEPTH], size=(samples, 3))
+    box = rng.uniform([-RIM_RADIUS, -RIM_RADIUS, 0.0], [RIM_RADIUS, RIM_RADIUS, LADLE_CUP_DEPTH], size=(samples, 3))
     inside = np.hypot(box[:, 0], box[:, 1]) < LADLE_CUP_RADIUS + box[:, 2] * math.tan(LADLE_FLARE)
-    volume = (2 * top) ** 2 * LADLE_CUP_DEPTH * inside.mean()
+    volume = (2 * RIM_RADIUS) ** 2 * LADLE_CUP_DEPTH * inside.mean()
     return box[inside], float(volume)
 
 
 def cup_outline(points: int = 360) -> np.ndarray:
     """The bottom's and the rim's circles (cup frame): the lowest point of a tilted cup is on one of them."""
     angle = np.linspace(0.0, 2 * math.pi, points, endpoint=False)
-    top = LADLE_CUP_RADIUS + LADLE_CUP_DEPTH * math.tan(LADLE_FLARE)
     bottom = np.stack([LADLE_CUP_RADIUS * np.cos(angle), LADLE_CUP_RADIUS * np.sin(angle), np.zeros_like(angle)], 1)
-    rim = np.stack([top * np.cos(angle), top * np.sin(angle), np.full_like(angle, LADLE_CUP_DEPTH)], 1)
+    rim = np.stack([RIM_RADIUS * np.cos(angle), RIM_RADIUS * np.sin(angle), np.full_like(angle, LADLE_CUP_DEPTH)], 1)
     return np.concatenate([bottom, rim])
 
 
