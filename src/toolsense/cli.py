@@ -328,6 +328,48 @@ experiment_app = typer.Typer(no_args_is_help=True, help="The paper's experiments
 app.add_typer(experiment_app, name="experiment")
 
 
+@experiment_app.command("generalization")
+def experiment_generalization(
+    model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
+    out: Path = typer.Option(..., help="study folder: records, summary, latent PCA, report.md (a rerun resumes)"),
+    preset: str = typer.Option("quick", help="quick (2 seeds) | paper (5 seeds, the paper's) | smoke; also the world"),
+    seeds: Optional[int] = typer.Option(None, min=1, help="seeds per ingredient (default: the preset's)"),
+    conditions: str = typer.Option("fast,mean,demonstrator",  # generalization.GENERALIZATION_CONDITIONS
+                                   help="fast | paper (latent search) | mean (no perception) | demonstrator (the ceiling)"),
+    ingredients_file: Optional[Path] = typer.Option(None, "--ingredients",
+                                                    help="your own ingredients (TOML) instead of the untrained ones"),
+    workers: int = typer.Option(2, min=1, help="worker processes"),
+) -> None:
+    """Experiment 1: the untrained ingredients at 600 ml or 1 block, with the baselines; writes OUT/report.md."""
+    from rich.progress import Progress
+
+    from .experiments.evaluate import CONDITIONS
+    from .experiments.generalization import generalization, generalization_trials
+    from .experiments.reproduce import REPRODUCE_PRESETS
+    from .model import ModelFormatError, load_model
+    from .world import IngredientError
+
+    if preset not in REPRODUCE_PRESETS:
+        _fail(f"--preset: unknown {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
+    chosen = tuple(c.strip() for c in conditions.split(",") if c.strip())
+    unknown = [c for c in chosen if c not in CONDITIONS]
+    if unknown or not chosen:
+        _fail(f"--conditions: unknown {unknown or conditions!r}; known: {', '.join(CONDITIONS)}")
+    count = REPRODUCE_PRESETS[preset].seeds if seeds is None else seeds
+    file = str(ingredients_file) if ingredients_file else None
+    try:
+        load_model(model)
+        specs = generalization_trials(count, file)
+        with Progress() as progress:
+            task = progress.add_task("trials", total=len(specs) * len(chosen))
+            report = generalization(model, out, seeds=count, world_preset=REPRODUCE_PRESETS[preset].world,
+                                    conditions=chosen, ingredients_file=file, workers=workers,
+                                    progress=lambda line: (progress.console.print(line), progress.advance(task)))
+    except (IngredientError, ModelFormatError) as error:
+        _fail(str(error))
+    typer.echo(f"report: {report}")
+
+
 @experiment_app.command("latent")
 def experiment_latent(
     model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),

@@ -1,0 +1,89 @@
+"""Experiment 1 (generalisation): its trials, a whole small study with its report, the command's refusals."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+import toolsense  # noqa: F401
+from tiny_model import tiny_trained_model
+from toolsense.cli import app
+from toolsense.experiments.generalization import generalization, generalization_trials
+from toolsense.model import save_model
+from toolsense.world import default_catalogue
+
+OWN = '''
+[[ingredient]]
+name = "cheese slice"
+kind = "block"
+block_mass = 0.03
+block_size = [0.06, 0.04, 0.01]
+friction = 0.5
+color = [0.95, 0.8, 0.2]
+amounts = [1, 2]
+'''
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tiny")
+    model, _ = tiny_trained_model(folder)
+    return save_model(model, folder / "saved")
+
+
+@pytest.fixture()
+def own_file(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(OWN)
+    return path
+
+
+def test_the_trials_are_the_untrained_ingredients_at_their_largest_amount():
+    catalogue = default_catalogue()
+    specs = generalization_trials(5)
+    untrained = {i.name for i in catalogue.untrained()}
+    assert len(untrained) == 9 and {s.ingredient for s in specs} == untrained
+    assert len(specs) == 45 and sorted({s.seed for s in specs}) == [0, 1, 2, 3, 4]
+    for spec in specs:  # 600 ml or 1 block, as in the paper's experiment 1
+        assert spec.amount == max(catalogue[spec.ingredient].amounts) and spec.amount in (600.0, 1.0)
+
+
+def test_a_users_file_takes_the_place_of_the_untrained_ingredients(own_file):
+    specs = generalization_trials(2, str(own_file))
+    assert [(s.ingredient, s.amount, s.seed) for s in specs] == [("cheese slice", 2.0, 0), ("cheese slice", 2.0, 1)]
+
+
+def test_a_small_study_writes_records_latents_and_a_report_and_resumes(model_dir, own_file, tmp_path):
+    out = tmp_path / "generalization"
+    report = generalization(model_dir, out, seeds=1, world_preset="tiny", conditions=("fast", "mean"),
+                            ingredients_file=str(own_file), workers=1)
+    summary = json.loads((out / "summary.json").read_text())
+    for condition in ("fast", "mean"):
+        assert summary["conditions"][condition]["planned"] == 1
+        assert (out / condition / "cheese_slice_2_seed0.json").exists()
+    latent = json.loads((out / "latent" / "latent.json").read_text())
+    assert list(latent["found_legend"].values())[0].startswith("cheese slice 2 seed 0")
+    text = report.read_text()
+    assert report == out / "report.md" and "cheese slice" in text and "Wilson" in text and "mean" in text
+    assert (out / "stages.png").exists() and (out / "latent" / "latent_pca.png").exists()
+
+    ran_again: list[str] = []
+    generalization(model_dir, out, seeds=1, world_preset="tiny", conditions=("fast", "mean"),
+                   ingredients_file=str(own_file), workers=1, progress=ran_again.append)
+    assert ran_again == []  # every trial was already recorded
+
+
+def test_the_command_refuses_a_bad_preset_conditions_or_ingredient_file(model_dir, tmp_path):
+    runner = CliRunner()
+    base = ["experiment", "generalization", "--model", str(model_dir), "--out", str(tmp_path / "g")]
+    bad_preset = runner.invoke(app, base + ["--preset", "huge"])
+    assert bad_preset.exit_code == 2 and "huge" in bad_preset.output
+    bad_condition = runner.invoke(app, base + ["--conditions", "guess"])
+    assert bad_condition.exit_code == 2 and "guess" in bad_condition.output
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[[ingredient]]\nname = 'x'\n")
+    bad_file = runner.invoke(app, base + ["--ingredients", str(broken)])
+    assert bad_file.exit_code == 2 and str(broken) in bad_file.output and "Traceback" not in bad_file.output
+    assert not (tmp_path / "g").exists()
