@@ -80,8 +80,8 @@ class WorldConfig:
     wrist_preload: float = 5.0
     wrist_travel: float = 0.02
     # A flexible turner: its blade bends at the neck with this stiffness (N m/rad; 0 = rigid), as
-    # a spring-steel one does. Measured, it gets under fewer blocks than the rigid blade (README,
-    # "Demonstrations and the dataset"); the compliant wrist likewise, for the ladle.
+    # a spring-steel one does. Measured, it gets under fewer blocks than the rigid blade
+    # (docs/demonstrations.md); the compliant wrist likewise, for the ladle.
     turner_flex: float = 0.0
 
     def __post_init__(self) -> None:

@@ -111,7 +111,7 @@ class ScoopSettings:
     press: float = 0.004  # the lip's target below the pot bottom: the arm's stiffness keeps it on the bottom
     # A deep bed (``deep_bed_ml`` and more) is skimmed instead, the lip ``deep_press`` below the
     # bottom (negative: above it), or it resists the sweep until the fingers give and the ladle
-    # is wrenched out (one height for both amounts serves fewer: README, "The model and training").
+    # is wrenched out (one height for both amounts serves fewer: docs/model.md).
     deep_bed_ml: float = 450.0
     deep_press: float = -0.01
     # A light deep bed (``light_bed_density`` g/ml and less) drags less on the cup, so it is skimmed
