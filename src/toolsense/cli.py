@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Optional
@@ -227,6 +228,7 @@ def run(
     from .model import ModelFormatError, load_model
     from .perception import SearchError, SearchSettings
     from .world import IngredientError, Kitchen, WorldConfigError, WorldUnstableError, default_catalogue, world_preset
+    from .world.scene import LEVEL_TILT
 
     _check_sensor_balance(sensor_balance)
     try:
@@ -246,7 +248,10 @@ def run(
     if video is not None:
         write_trial_video(record, video, kitchen.config.stir_steps, kitchen.config.control_hz)
     stages = record.stages
-    typer.echo(f"tool: {record.first_tool or 'none'} (right: {stages['right_tool']}), mean grip {record.mean_grip:.1f} N")
+    level = ", ".join(f"{tool} {math.degrees(LEVEL_TILT[tool]):.0f}" for tool in ("ladle", "turner"))
+    tilt = "no tool held" if record.work_tilt_deg is None else f"{record.work_tilt_deg:.0f} deg from upright (level: {level})"
+    typer.echo(f"tool: {record.first_tool or 'none'} (right: {stages['right_tool']}), mean grip {record.mean_grip:.1f} N, "
+               f"tilt where it went lowest: {tilt}")
     typer.echo("stages: " + ", ".join(f"{name} {'ok' if stages[name] else 'FAILED'}"
                                       for name in ("tool_selection", "tool_grasping", "picking_up", "pouring")))
     if stages["failure"]:

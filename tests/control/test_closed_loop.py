@@ -34,6 +34,8 @@ def test_one_trial_runs_both_parts_and_is_judged(setup):
     assert record.arrays["image"].shape[0] == world.episode_steps and record.arrays["force"].shape == (world.episode_steps, 6)
     json.dumps(record.to_dict())  # the trial record is plain JSON
     assert record.step_ms > 0
+    # the tiny model holds the arm still: no tool is grasped, so no working tilt is reported
+    assert record.first_tool is None and record.work_tilt_deg is None
 
 
 def test_same_seed_same_trial(setup):
@@ -67,6 +69,7 @@ def test_run_command_prints_choices_and_writes_the_trial(setup, tmp_path):
                                       "--feedback-rate", "0.9"])
     assert result.exit_code == 0, result.output
     assert "stages: tool_selection" in result.output and "Cs(0) = [" in result.output
+    assert "tilt where it went lowest: " in result.output and "mean grip" in result.output
     record = json.loads((tmp_path / "trials" / "milk_600_seed1.json").read_text())
     assert record["ingredient"] == "milk" and len(record["slow_state"]) == model.config.model.mtrnn.slow_size
     assert record["sensor_balance"] == "per_modality" and record["generation_feedback_rate"] == 0.9

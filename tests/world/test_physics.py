@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -128,6 +129,7 @@ def test_a_weak_grip_slips_under_a_heavy_load_that_a_firm_grip_holds(tiny, grip,
     loaded_twist = _grip_twist_deg(kitchen, "ladle")
     if holds:
         assert kitchen.held_tool() == "ladle" and loaded_twist < 8
+        assert abs(math.degrees(kitchen.tool_tilt("ladle") - LEVEL_TILT["ladle"])) < 3  # carried level
         assert kitchen.ground_truth().location_counts["ladle"] == kitchen.count
     else:
         assert kitchen.held_tool() is None or loaded_twist - empty_twist > 10
@@ -140,9 +142,11 @@ def test_a_slotted_turner_cannot_carry_grains_but_carries_a_block(catalogue, tin
         kitchen = Kitchen(catalogue[name], amount, config)
         kitchen.reset(seed=0)
         kitchen.step(kitchen.stir_action(0))
+        assert math.degrees(kitchen.tool_tilt("spatula")) < 3  # stirring: the handle upright
         kitchen.remove_spatula()
         ik = ArmIK(kitchen.layout)
         carry = pick_up_and_carry(kitchen, ik, "turner", 30.0)
+        assert abs(math.degrees(kitchen.tool_tilt("turner") - LEVEL_TILT["turner"])) < 3  # the blade level
         origin, rotation = kitchen.tool_pose("turner")
         along, normal = turner_blade_axes()
         centre = turner_blade_centre()

@@ -21,6 +21,7 @@ part; its prediction after the last stirring step is the first motion command.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -85,6 +86,9 @@ class TrialRecord:
     mean_grip: float
     stages: dict[str, Any]
     step_ms: float  # mean cost of one motion-generation step (encode + MTRNN + de-normalise)
+    # The held tool's lean from upright (deg) where it went lowest, in the pot: the tilt it worked
+    # at (the ladle's cup is level at 70, the turner's blade at 10). None if no tool was held.
+    work_tilt_deg: float | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
@@ -193,6 +197,7 @@ class ClosedLoop:
         grips, images, commands = [], [], []
         traces: dict[str, list[np.ndarray]] = {key: [] for key in ("joints", "grip", "force", "tactile")}
         step_seconds = 0.0
+        lowest, work_tilt = math.inf, None
         for _ in range(config.motion_steps):
             tick = time.perf_counter()
             action = self.action_from(prediction, kitchen.command[:6])
@@ -200,6 +205,9 @@ class ClosedLoop:
             observation = kitchen.step(action)
             monitor.observe()
             grips.append(float(kitchen.command[7]))
+            held = kitchen.held_tool()
+            if held is not None and (height := kitchen.tool_pose(held)[0][2]) < lowest:
+                lowest, work_tilt = height, math.degrees(kitchen.tool_tilt(held))
             tick = time.perf_counter()
             with torch.no_grad():
                 live = torch.as_tensor(self.io_rows([observation], [kitchen.command]), dtype=torch.float32, device=device)
@@ -231,7 +239,8 @@ class ClosedLoop:
             nearest_training={"index": nearest.index, "name": nearest.name, "ingredient": nearest.ingredient,
                               "amount": nearest.amount},
             first_tool=record.first_tool, mean_grip=float(np.mean(grips)) if grips else 0.0,
-            stages=record.to_dict(), step_ms=1000.0 * step_seconds / max(config.motion_steps, 1), arrays=arrays,
+            stages=record.to_dict(), step_ms=1000.0 * step_seconds / max(config.motion_steps, 1),
+            work_tilt_deg=None if work_tilt is None else round(work_tilt, 2), arrays=arrays,
         )
 
 

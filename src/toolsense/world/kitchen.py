@@ -409,6 +409,12 @@ class Kitchen:
         body = self._tool_body[tool]
         return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
 
+    def tool_tilt(self, tool: str) -> float:
+        """How far (rad) the tool's handle leans from upright: 0 as while stirring; at
+        ``scene.LEVEL_TILT[tool]`` its cup or blade is level."""
+        _, rotation = self.tool_pose(tool)
+        return float(math.acos(np.clip(rotation[2, 2], -1.0, 1.0)))  # the handle is the tool's z axis
+
     def ingredient_positions(self) -> np.ndarray:
         return self.data.xpos[self._ingredient_body].copy()
 
