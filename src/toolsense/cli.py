@@ -262,6 +262,17 @@ def run(
     typer.echo(f"trial record: {out / (stem + '.json')}")
 
 
+def _conditions(text: str) -> tuple[str, ...]:
+    """The study conditions named in ``--conditions``, or a one-line refusal."""
+    from .experiments.evaluate import CONDITIONS
+
+    chosen = tuple(c.strip() for c in text.split(",") if c.strip())
+    unknown = [c for c in chosen if c not in CONDITIONS]
+    if unknown or not chosen:
+        _fail(f"--conditions: unknown {unknown or text!r}; known: {', '.join(CONDITIONS)}")
+    return chosen
+
+
 @app.command()
 def evaluate(
     model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
@@ -278,15 +289,12 @@ def evaluate(
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from rich.progress import Progress
 
-    from .experiments.evaluate import CONDITIONS, EvaluateSettings, default_trials, evaluate as run_evaluate
+    from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
     from .model import ModelFormatError, load_model
     from .world import IngredientError, WorldConfigError, world_preset
 
     _check_sensor_balance(sensor_balance)
-    chosen = tuple(c.strip() for c in conditions.split(",") if c.strip())
-    unknown = [c for c in chosen if c not in CONDITIONS]
-    if unknown or not chosen:
-        _fail(f"--conditions: unknown {unknown or conditions!r}; known: {', '.join(CONDITIONS)}")
+    chosen = _conditions(conditions)
     file = str(ingredients_file) if ingredients_file else None
     try:
         world_preset(preset)
@@ -348,7 +356,6 @@ def experiment_generalization(
     """Experiment 1: the untrained ingredients at 600 ml or 1 block, with the baselines; writes OUT/report.md."""
     from rich.progress import Progress
 
-    from .experiments.evaluate import CONDITIONS
     from .experiments.generalization import generalization, generalization_trials
     from .experiments.reproduce import REPRODUCE_PRESETS
     from .model import ModelFormatError, load_model
@@ -356,10 +363,7 @@ def experiment_generalization(
 
     if preset not in REPRODUCE_PRESETS:
         _fail(f"--preset: unknown {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
-    chosen = tuple(c.strip() for c in conditions.split(",") if c.strip())
-    unknown = [c for c in chosen if c not in CONDITIONS]
-    if unknown or not chosen:
-        _fail(f"--conditions: unknown {unknown or conditions!r}; known: {', '.join(CONDITIONS)}")
+    chosen = _conditions(conditions)
     count = REPRODUCE_PRESETS[preset].seeds if seeds is None else seeds
     file = str(ingredients_file) if ingredients_file else None
     try:
