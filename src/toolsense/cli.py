@@ -289,6 +289,7 @@ def evaluate(
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from rich.progress import Progress
 
+    from .control.closed_loop import LoopError
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
     from .model import ModelFormatError, load_model
     from .world import IngredientError, WorldConfigError, world_preset
@@ -300,15 +301,15 @@ def evaluate(
         world_preset(preset)
         load_model(model)  # refuse a bad model folder here, not in every worker
         specs = default_trials(trials, seeds, file)
-    except (IngredientError, WorldConfigError, ModelFormatError) as error:
+        with Progress() as progress:
+            task = progress.add_task("trials", total=len(specs) * len(chosen))
+            settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
+                                        sensor_balance=sensor_balance)
+            summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
+                                   ingredients_file=file, progress=lambda line: (progress.console.print(line),
+                                                                                  progress.advance(task)))
+    except (IngredientError, WorldConfigError, ModelFormatError, LoopError) as error:
         _fail(str(error))
-    with Progress() as progress:
-        task = progress.add_task("trials", total=len(specs) * len(chosen))
-        settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
-                                    sensor_balance=sensor_balance)
-        summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
-                               ingredients_file=file, progress=lambda line: (progress.console.print(line),
-                                                                              progress.advance(task)))
     for condition, result in summary["conditions"].items():
         stages = result["stages"]
         cells = ", ".join(f"{stage} {stages[stage]['successes']}/{result['valid']}" for stage in stages)
@@ -356,6 +357,7 @@ def experiment_generalization(
     """Experiment 1: the untrained ingredients at 600 ml or 1 block, with the baselines; writes OUT/report.md."""
     from rich.progress import Progress
 
+    from .control.closed_loop import LoopError
     from .experiments.generalization import generalization, generalization_trials
     from .experiments.reproduce import REPRODUCE_PRESETS
     from .model import ModelFormatError, load_model
@@ -374,7 +376,7 @@ def experiment_generalization(
             report = generalization(model, out, seeds=count, world_preset=REPRODUCE_PRESETS[preset].world,
                                     conditions=chosen, ingredients_file=file, workers=workers,
                                     progress=lambda line: (progress.console.print(line), progress.advance(task)))
-    except (IngredientError, ModelFormatError) as error:
+    except (IngredientError, ModelFormatError, LoopError) as error:
         _fail(str(error))
     typer.echo(f"report: {report}")
 

@@ -96,3 +96,14 @@ def test_evaluate_command_refuses_bad_conditions_and_models(model_dir, tmp_path)
     missing = runner.invoke(app, ["evaluate", "--model", str(tmp_path / "nope"), "--out", str(tmp_path)])
     assert missing.exit_code == 2 and "nope" in missing.output
     assert not (tmp_path / "summary.json").exists()
+
+
+def test_a_world_the_model_cannot_see_is_refused_before_any_trial(model_dir, tmp_path, monkeypatch):
+    from toolsense.control.closed_loop import LoopError
+    from toolsense.world import world_preset
+
+    odd = world_preset("tiny").replace(image_width=50, image_height=40)
+    monkeypatch.setattr(evaluation, "world_preset", lambda name: odd)
+    with pytest.raises(LoopError, match="do not reduce"):
+        evaluate(model_dir, tmp_path / "study", SPECS, ("fast",), workers=1, settings=TINY)
+    assert not (tmp_path / "study").exists()

@@ -38,6 +38,7 @@ from ..model.trained import TrainedModel
 from ..perception import SearchSettings, search_latent
 from ..world.judge import JudgeSettings, TrialMonitor
 from ..world.kinematics import ArmIK
+from ..world.config import WorldConfig
 from ..world.kitchen import Kitchen, Observation
 from ..world.scene import KitchenLayout
 from .motor_space import joint_targets, motor_values
@@ -120,8 +121,8 @@ class ClosedLoop:
         self._closed = False  # the gripper latch (see ``LoopSettings.close_below``)
         self._arm_ik: ArmIK | None = None  # for a ``grip_pose`` motor space: the one `use_layout` chose
 
-    def check_world(self, kitchen: Kitchen) -> None:
-        config = kitchen.config
+    def check_world(self, config: WorldConfig) -> None:
+        """Refuse a world whose camera the model's CAE cannot take (``LoopError``, one line)."""
         try:
             fit_image_size(np.zeros((1, config.image_height, config.image_width, 3), np.uint8),
                            self.cae.image_height, self.cae.image_width, "world camera")
@@ -172,7 +173,7 @@ class ClosedLoop:
         return np.concatenate([motor[:6], opening, grip[:1]])
 
     def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
-        self.check_world(kitchen)
+        self.check_world(kitchen.config)
         config = kitchen.config
         kitchen.reset(seed)
         self._closed = False

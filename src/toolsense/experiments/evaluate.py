@@ -136,6 +136,11 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
     for condition in conditions:
         if condition not in CONDITIONS:
             raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+    if any(condition != "demonstrator" for condition in conditions):  # refuse a misfit here, not in every worker
+        from ..control.closed_loop import ClosedLoop
+        from ..model import load_model
+
+        ClosedLoop(load_model(model_dir)).check_world(world_preset(settings.world_preset))
     groups: dict[tuple[str, str, float], list[TrialSpec]] = {}
     for condition in conditions:
         for spec in specs:
