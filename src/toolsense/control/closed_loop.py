@@ -36,9 +36,9 @@ from ..model.mtrnn import mix_feedback
 from ..model.normalize import assemble_io
 from ..model.trained import TrainedModel
 from ..perception import SearchSettings, search_latent
+from ..world.config import WorldConfig
 from ..world.judge import JudgeSettings, TrialMonitor
 from ..world.kinematics import ArmIK
-from ..world.config import WorldConfig
 from ..world.kitchen import Kitchen, Observation
 from ..world.scene import KitchenLayout
 from .motor_space import joint_targets, motor_values
