@@ -6,7 +6,7 @@ import numpy as np
 
 import toolsense  # noqa: F401
 from toolsense.world.kinematics import ArmIK, Pose, pose_from_vector, pose_vector
-from toolsense.world.scene import KitchenLayout, tool_rotation
+from toolsense.world.scene import KitchenLayout, tilt_of, tool_rotation
 
 
 def test_a_grip_pose_survives_the_round_trip_through_its_vector():
@@ -20,6 +20,12 @@ def test_a_grip_pose_survives_the_round_trip_through_its_vector():
     np.testing.assert_allclose(level[3:], 0.0, atol=1e-12)  # the upright hand is the reference
     tilted = pose_vector(Pose(np.zeros(3), tool_rotation(np.radians(70.0), 0.0)))
     assert abs(np.linalg.norm(tilted[3:]) - np.radians(70.0)) < 1e-9
+
+
+def test_a_tools_tilt_is_read_back_from_its_rotation_at_any_yaw():
+    for tilt in (-1.2, -0.73, 0.0, 0.07, 1.22, 2.0):  # the ladle's sweep, upright, the turner's slide, level
+        for yaw in (-2.5, -0.5, 0.0, 0.9, 3.0):
+            assert abs(tilt_of(tool_rotation(tilt, yaw)) - tilt) < 1e-9
 
 
 def test_tracking_reaches_a_nearby_pose_and_approaches_an_unreachable_one():

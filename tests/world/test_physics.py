@@ -147,6 +147,8 @@ def test_a_slotted_turner_cannot_carry_grains_but_carries_a_block(catalogue, tin
         ik = ArmIK(kitchen.layout)
         carry = pick_up_and_carry(kitchen, ik, "turner", 30.0)
         assert abs(math.degrees(kitchen.tool_tilt("turner") - LEVEL_TILT["turner"])) < 3  # the blade level
+        over_pot = np.array([*kitchen.layout.pot_center, kitchen.layout.pot_bottom_z + 0.2])  # where carry_pose puts it
+        assert np.linalg.norm(kitchen.tool_working_point("turner") - over_pot) < 0.01
         origin, rotation = kitchen.tool_pose("turner")
         along, normal = turner_blade_axes()
         centre = turner_blade_centre()

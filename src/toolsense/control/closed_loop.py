@@ -87,8 +87,9 @@ class TrialRecord:
     mean_grip: float
     stages: dict[str, Any]
     step_ms: float  # mean cost of one motion-generation step (encode + MTRNN + de-normalise)
-    # The held tool's lean from upright (deg) where it went lowest, in the pot: the tilt it worked
-    # at (the ladle's cup is level at 70, the turner's blade at 10). None if no tool was held.
+    # The held tool's tilt (deg, ``Kitchen.tool_tilt``) where its cup or blade went lowest, in the
+    # pot: the tilt it worked at (0 upright; level: the ladle's cup at 70, the turner's blade at 10;
+    # the demonstrator's ladle sweeps at -42). None if no tool was held.
     work_tilt_deg: float | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
@@ -207,7 +208,7 @@ class ClosedLoop:
             monitor.observe()
             grips.append(float(kitchen.command[7]))
             held = kitchen.held_tool()
-            if held is not None and (height := kitchen.tool_pose(held)[0][2]) < lowest:
+            if held is not None and (height := kitchen.tool_working_point(held)[2]) < lowest:
                 lowest, work_tilt = height, math.degrees(kitchen.tool_tilt(held))
             tick = time.perf_counter()
             with torch.no_grad():

@@ -25,7 +25,7 @@ from .motions import StirSettings, stir_joint_targets
 from .scene import (
     ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, HANDLE_RADIUS, LADLE_CUP_DEPTH,
     LADLE_CUP_RADIUS, TOOLS, TURNER_BLADE, TURNER_BLADE_START, KitchenLayout, build_spec,
-    ingredient_extent, rest_pose, ladle_cup_frame, turner_blade_axes,
+    ingredient_extent, rest_pose, ladle_cup_frame, tilt_of, turner_blade_axes, working_point,
 )
 
 
@@ -409,11 +409,16 @@ class Kitchen:
         body = self._tool_body[tool]
         return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
 
+    def tool_working_point(self, tool: str) -> np.ndarray:
+        """World position of the point of ``tool`` that does the work (cup or blade centre)."""
+        origin, rotation = self.tool_pose(tool)
+        return origin + rotation @ working_point(tool)
+
     def tool_tilt(self, tool: str) -> float:
-        """How far (rad) the tool's handle leans from upright: 0 as while stirring; at
-        ``scene.LEVEL_TILT[tool]`` its cup or blade is level."""
-        _, rotation = self.tool_pose(tool)
-        return float(math.acos(np.clip(rotation[2, 2], -1.0, 1.0)))  # the handle is the tool's z axis
+        """The tool's tilt (rad) as ``scene.tool_rotation`` defines it: 0 with the handle upright,
+        as while stirring; at ``scene.LEVEL_TILT[tool]`` its cup or blade is level; negative the
+        other way (the demonstrator's ladle sweeps at -42 deg)."""
+        return tilt_of(self.tool_pose(tool)[1])
 
     def ingredient_positions(self) -> np.ndarray:
         return self.data.xpos[self._ingredient_body].copy()

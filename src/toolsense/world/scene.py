@@ -232,6 +232,15 @@ def tool_rotation(tilt: float = 0.0, yaw: float = 0.0) -> np.ndarray:
     return quat_to_mat(quat_axis_angle((0, 0, 1), yaw)) @ quat_to_mat(quat_axis_angle((1, 0, 0), tilt))
 
 
+def tilt_of(rotation: np.ndarray) -> float:
+    """The ``tilt`` (rad) of a tool whose world rotation is ``rotation``: ``tool_rotation``'s
+    inverse for the tilt, whatever the yaw (the handle is the tool's z axis, the tilt turns it
+    about the tool's x axis, which the yaw alone points)."""
+    handle, across = rotation[:, 2], rotation[:, 0]
+    forward = np.cross([0.0, 0.0, 1.0], across)  # the tool's +y, level, at its yaw
+    return float(math.atan2(-handle @ forward, handle[2]))
+
+
 def _tool_body(spec: mujoco.MjSpec, name: str, pos, quat=(1, 0, 0, 0)) -> mujoco.MjsBody:
     body = spec.worldbody.add_body(name=name, pos=list(pos), quat=list(quat))
     joint = body.add_freejoint()
