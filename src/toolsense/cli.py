@@ -249,9 +249,9 @@ def run(
         write_trial_video(record, video, kitchen.config.stir_steps, kitchen.config.control_hz)
     stages = record.stages
     level = ", ".join(f"{tool} {math.degrees(LEVEL_TILT[tool]):.0f}" for tool in ("ladle", "turner"))
-    tilt = "no tool held" if record.work_tilt_deg is None else f"{record.work_tilt_deg:.0f} deg (0 upright; level: {level})"
+    tilt = "no tool in the pot" if record.work_tilt_deg is None else f"{record.work_tilt_deg:.0f} deg (0 upright; level: {level})"
     typer.echo(f"tool: {record.first_tool or 'none'} (right: {stages['right_tool']}), mean grip {record.mean_grip:.1f} N, "
-               f"tilt where its cup or blade went lowest: {tilt}")
+               f"tilt in the pot (median): {tilt}")
     typer.echo("stages: " + ", ".join(f"{name} {'ok' if stages[name] else 'FAILED'}"
                                       for name in ("tool_selection", "tool_grasping", "picking_up", "pouring")))
     if stages["failure"]:

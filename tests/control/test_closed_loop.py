@@ -69,7 +69,7 @@ def test_run_command_prints_choices_and_writes_the_trial(setup, tmp_path):
                                       "--feedback-rate", "0.9"])
     assert result.exit_code == 0, result.output
     assert "stages: tool_selection" in result.output and "Cs(0) = [" in result.output
-    assert "tilt where its cup or blade went lowest: " in result.output and "mean grip" in result.output
+    assert "tilt in the pot (median): " in result.output and "mean grip" in result.output
     record = json.loads((tmp_path / "trials" / "milk_600_seed1.json").read_text())
     assert record["ingredient"] == "milk" and len(record["slow_state"]) == model.config.model.mtrnn.slow_size
     assert record["sensor_balance"] == "per_modality" and record["generation_feedback_rate"] == 0.9

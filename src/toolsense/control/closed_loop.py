@@ -87,9 +87,9 @@ class TrialRecord:
     mean_grip: float
     stages: dict[str, Any]
     step_ms: float  # mean cost of one motion-generation step (encode + MTRNN + de-normalise)
-    # The held tool's tilt (deg, ``Kitchen.tool_tilt``) where its cup or blade went lowest, in the
-    # pot: the tilt it worked at (0 upright; level: the ladle's cup at 70, the turner's blade at 10;
-    # the demonstrator's ladle sweeps at -42). None if no tool was held.
+    # The held tool's tilt (deg, ``Kitchen.tool_tilt``), the median over the steps its cup or blade
+    # was inside the pot: the tilt it worked at (0 upright; level: the ladle's cup at 70, the
+    # turner's blade at 10; the demonstrator's ladle sweeps at -42). None if no tool got there.
     work_tilt_deg: float | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
@@ -199,7 +199,7 @@ class ClosedLoop:
         grips, images, commands = [], [], []
         traces: dict[str, list[np.ndarray]] = {key: [] for key in ("joints", "grip", "force", "tactile")}
         step_seconds = 0.0
-        lowest, work_tilt = math.inf, None
+        working_tilts: list[float] = []
         for _ in range(config.motion_steps):
             tick = time.perf_counter()
             action = self.action_from(prediction, kitchen.command[:6])
@@ -208,8 +208,8 @@ class ClosedLoop:
             monitor.observe()
             grips.append(float(kitchen.command[7]))
             held = kitchen.held_tool()
-            if held is not None and (height := kitchen.tool_working_point(held)[2]) < lowest:
-                lowest, work_tilt = height, math.degrees(kitchen.tool_tilt(held))
+            if held is not None and kitchen.layout.inside_pot(kitchen.tool_working_point(held), above_rim=0.0)[0]:
+                working_tilts.append(math.degrees(kitchen.tool_tilt(held)))
             tick = time.perf_counter()
             with torch.no_grad():
                 live = torch.as_tensor(self.io_rows([observation], [kitchen.command]), dtype=torch.float32, device=device)
@@ -242,7 +242,7 @@ class ClosedLoop:
                               "amount": nearest.amount},
             first_tool=record.first_tool, mean_grip=float(np.mean(grips)) if grips else 0.0,
             stages=record.to_dict(), step_ms=1000.0 * step_seconds / max(config.motion_steps, 1),
-            work_tilt_deg=None if work_tilt is None else round(work_tilt, 2), arrays=arrays,
+            work_tilt_deg=round(float(np.median(working_tilts)), 2) if working_tilts else None, arrays=arrays,
         )
 
 

@@ -23,11 +23,9 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 
-import numpy as np
-
 from .ingredients import Kind
 from .kitchen import Kitchen
-from .scene import TOOLS, working_point
+from .scene import TOOLS
 
 STAGES = ("tool_selection", "tool_grasping", "picking_up", "pouring")
 
@@ -93,10 +91,6 @@ class TrialMonitor:
         self.picked_amount: float | None = None
         self.picked_step: int | None = None
 
-    def _working_end(self, tool: str) -> np.ndarray:
-        position, rotation = self.kitchen.tool_pose(tool)
-        return position + rotation @ working_point(tool)
-
     def observe(self) -> None:
         self.step += 1
         kitchen = self.kitchen
@@ -113,10 +107,9 @@ class TrialMonitor:
         if self.picked_amount is not None:
             return
         lay = kitchen.layout
-        end = self._working_end(self.first_tool)
-        radial = np.hypot(end[0] - lay.pot_center[0], end[1] - lay.pot_center[1])
+        end = kitchen.tool_working_point(self.first_tool)
         rim = lay.pot_bottom_z + lay.pot_height
-        if radial < lay.pot_radius and end[2] < rim:
+        if lay.inside_pot(end, above_rim=0.0)[0]:
             self._inside_pot = True
         elif self._inside_pot and end[2] > rim + self.settings.exit_clearance:
             self.picked_amount = truth.amount(self.first_tool)
