@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 import math
 import sys
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Iterator, Optional
 
 import typer
 
@@ -262,6 +263,16 @@ def run(
     typer.echo(f"trial record: {out / (stem + '.json')}")
 
 
+@contextmanager
+def _trial_progress(total: int) -> Iterator[Callable[[str], None]]:
+    """A progress bar over ``total`` study trials; the callback prints a trial's line and advances it."""
+    from rich.progress import Progress
+
+    with Progress() as progress:
+        task = progress.add_task("trials", total=total)
+        yield lambda line: (progress.console.print(line), progress.advance(task))
+
+
 def _conditions(text: str) -> tuple[str, ...]:
     """The study conditions named in ``--conditions``, or a one-line refusal."""
     from .experiments.evaluate import CONDITIONS
@@ -287,8 +298,6 @@ def evaluate(
     sensor_balance: str = SENSOR_BALANCE_OPTION,
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
-    from rich.progress import Progress
-
     from .control.closed_loop import LoopError
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
     from .model import ModelFormatError, load_model
@@ -301,13 +310,11 @@ def evaluate(
         world_preset(preset)
         load_model(model)  # refuse a bad model folder here, not in every worker
         specs = default_trials(trials, seeds, file)
-        with Progress() as progress:
-            task = progress.add_task("trials", total=len(specs) * len(chosen))
-            settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
-                                        sensor_balance=sensor_balance)
+        settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
+                                    sensor_balance=sensor_balance)
+        with _trial_progress(len(specs) * len(chosen)) as progress:
             summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
-                                   ingredients_file=file, progress=lambda line: (progress.console.print(line),
-                                                                                  progress.advance(task)))
+                                   ingredients_file=file, progress=progress)
     except (IngredientError, WorldConfigError, ModelFormatError, LoopError) as error:
         _fail(str(error))
     for condition, result in summary["conditions"].items():
@@ -355,8 +362,6 @@ def experiment_generalization(
     workers: int = typer.Option(2, min=1, help="worker processes"),
 ) -> None:
     """Experiment 1: the untrained ingredients at 600 ml or 1 block, with the baselines; writes OUT/report.md."""
-    from rich.progress import Progress
-
     from .control.closed_loop import LoopError
     from .experiments.generalization import generalization, generalization_trials
     from .experiments.reproduce import REPRODUCE_PRESETS
@@ -371,11 +376,9 @@ def experiment_generalization(
     try:
         load_model(model)
         specs = generalization_trials(count, file)
-        with Progress() as progress:
-            task = progress.add_task("trials", total=len(specs) * len(chosen))
+        with _trial_progress(len(specs) * len(chosen)) as progress:
             report = generalization(model, out, seeds=count, world_preset=REPRODUCE_PRESETS[preset].world,
-                                    conditions=chosen, ingredients_file=file, workers=workers,
-                                    progress=lambda line: (progress.console.print(line), progress.advance(task)))
+                                    conditions=chosen, ingredients_file=file, workers=workers, progress=progress)
     except (IngredientError, ModelFormatError, LoopError) as error:
         _fail(str(error))
     typer.echo(f"report: {report}")

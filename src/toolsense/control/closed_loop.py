@@ -207,7 +207,7 @@ class ClosedLoop:
             observation = kitchen.step(action)
             monitor.observe()
             grips.append(float(kitchen.command[7]))
-            held = kitchen.held_tool()
+            held = monitor.held
             if held is not None and kitchen.layout.inside_pot(kitchen.tool_working_point(held), above_rim=0.0)[0]:
                 working_tilts.append(math.degrees(kitchen.tool_tilt(held)))
             tick = time.perf_counter()

@@ -90,11 +90,12 @@ class TrialMonitor:
         self._inside_pot = False
         self.picked_amount: float | None = None
         self.picked_step: int | None = None
+        self.held: str | None = None  # the tool in the hand at the step last observed
 
     def observe(self) -> None:
         self.step += 1
         kitchen = self.kitchen
-        held = kitchen.held_tool()
+        held = self.held = kitchen.held_tool()
         for tool in TOOLS:
             self._held_run[tool] = self._held_run[tool] + 1 if held == tool else 0
         if self.first_tool is None and held in ("ladle", "turner") and self._held_run[held] >= self.settings.debounce_steps:
