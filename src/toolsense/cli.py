@@ -154,6 +154,14 @@ def train(
     mtrnn_focus_weight: Optional[float] = typer.Option(
         None, help="weight of Eq. 5's errors while the demonstration's tool works in the pot (default: the "
                    "preset's, 1)"),
+    mtrnn_input_noise: Optional[float] = typer.Option(
+        None, help="std of Gaussian noise on the MTRNN's training inputs, targets clean (normalised units; "
+                   "default: the preset's)"),
+    mtrnn_input_noise_blocks: Optional[str] = typer.Option(
+        None, help="IO blocks that get the input noise, e.g. image,motor,grip (default: the preset's)"),
+    train_feedback_rate: Optional[float] = typer.Option(
+        None, min=0.0, max=1.0, help="share of the network's own prediction in its input while training "
+                                     "(Eq. 4; default: the preset's, the paper's 0.9)"),
     start_from: Optional[Path] = typer.Option(
         None, help="a finished model on the same data to continue: its CAE is kept, its MTRNN and Cs(0) go on "
                    "training for --mtrnn-epochs more epochs"),
@@ -170,12 +178,17 @@ def train(
         config = model_preset(preset, Modalities.parse(modalities))
         overrides = {"mtrnn_epochs": mtrnn_epochs, "mtrnn_learning_rate": mtrnn_learning_rate,
                      "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
-                     "mtrnn_focus_weight": mtrnn_focus_weight}
+                     "mtrnn_focus_weight": mtrnn_focus_weight, "mtrnn_input_noise": mtrnn_input_noise,
+                     "mtrnn_input_noise_blocks": None if mtrnn_input_noise_blocks is None else tuple(
+                         name.strip() for name in mtrnn_input_noise_blocks.replace("+", ",").split(",") if name.strip())}
         config = dataclasses.replace(config, train=dataclasses.replace(
             config.train, **{name: value for name, value in overrides.items() if value is not None}))
         motor = {"motor_source": motor_source, "motor_space": motor_space}
         config = dataclasses.replace(config, model=dataclasses.replace(
             config.model, **{name: value for name, value in motor.items() if value is not None}))
+        if train_feedback_rate is not None:
+            config = dataclasses.replace(config, model=dataclasses.replace(config.model, mtrnn=dataclasses.replace(
+                config.model.mtrnn, feedback_rate_train=train_feedback_rate)))
         start = load_model(start_from, modalities=config.model.modalities) if start_from is not None else None
         cae = config.model.cae
         sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,

@@ -177,3 +177,36 @@ def test_perception_loss_is_eq8_and_differentiates_only_cs0() -> None:
     # Each candidate's loss depends on its own Cs(0) only.
     single = model.perception_losses(candidates[2:3].detach(), observations, sensor)
     torch.testing.assert_close(single[0], losses[2].detach(), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.5, 0.9])
+def test_noisy_inputs_with_clean_targets_equal_autograd(alpha: float) -> None:
+    """The inputs Eq. 4 mixes in may differ from the targets of Eq. 5 (noisy-input training)."""
+    model = make_model()
+    targets, initial_slow = make_data(3, 20)
+    inputs = targets + 0.1 * torch.randn(targets.shape, generator=torch.Generator().manual_seed(9),
+                                         dtype=targets.dtype)
+    initial_slow.requires_grad_(True)
+    parameters = [model.weight, model.bias, initial_slow]
+    fast = model.sequence_losses(initial_slow, targets, alpha, inputs=inputs)
+    eager = sequence_losses_eager(model, initial_slow, targets, alpha, inputs=inputs)
+    torch.testing.assert_close(fast, eager, rtol=1e-10, atol=1e-10)
+    for a, b in zip(torch.autograd.grad(fast.sum(), parameters), torch.autograd.grad(eager.sum(), parameters)):
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
+    # The error is taken against the clean targets: the network's own rollout on the noisy inputs.
+    with torch.no_grad():
+        predictions = model.rollout(initial_slow, inputs, alpha).predictions
+    by_hand = ((predictions - targets[:, 1:]) ** 2).sum(dim=(1, 2))
+    torch.testing.assert_close(fast.detach(), by_hand, rtol=1e-10, atol=1e-10)
+    assert not torch.allclose(fast, model.sequence_losses(initial_slow, targets, alpha))
+    with pytest.raises(ValueError, match="inputs"):
+        model.sequence_losses(initial_slow, targets, alpha, inputs=inputs[:, :-1])
+
+
+def test_in_closed_loop_only_the_first_input_matters() -> None:
+    model = make_model()
+    targets, initial_slow = make_data(2, 12)
+    inputs = targets.clone()
+    inputs[:, 1:] += 0.5
+    torch.testing.assert_close(model.sequence_losses(initial_slow, targets, 1.0, inputs=inputs),
+                               model.sequence_losses(initial_slow, targets, 1.0), rtol=0, atol=0)

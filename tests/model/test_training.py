@@ -12,7 +12,8 @@ from toolsense.model.checkpoint import load_model
 from toolsense.model.config import Modalities, preset
 from toolsense.model.sequences import SequenceFormatError
 from toolsense.model.training import (ProgressEvent, TrainingStateError, annealed_learning_rate,
-                                      focus_step_weights, motor_loss_weights, rich_progress, train_model)
+                                      focus_step_weights, input_noise_scale, motor_loss_weights,
+                                      noisy_inputs, rich_progress, train_model)
 
 
 class _Interrupt(Exception):
@@ -84,7 +85,7 @@ def test_interrupted_training_resumes_to_the_same_model(tmp_path, make_sequences
     base = preset("tiny")
     config = dataclasses.replace(base, train=dataclasses.replace(  # with every MTRNN training setting in play
         base.train, mtrnn_epochs=60, checkpoint_every_s=0.0, mtrnn_final_learning_rate=1e-4,
-        mtrnn_motor_weight=3.0))
+        mtrnn_motor_weight=3.0, mtrnn_input_noise=0.1))
     sequences = make_sequences(config.model.cae, per_family=2, length=24)
     reference = train_model(sequences, config, tmp_path / "uninterrupted")
 
@@ -238,3 +239,24 @@ def test_rich_progress_accepts_events() -> None:
         callback(ProgressEvent("cae", 1, 2, 0.5))
         callback(ProgressEvent("cae", 2, 2, 0.25))
         callback(ProgressEvent("encode", 1, 1))
+
+
+def test_input_noise_falls_on_the_chosen_blocks_and_leaves_the_targets_clean() -> None:
+    base = preset("tiny")
+    config = dataclasses.replace(base.train, mtrnn_input_noise=0.2, mtrnn_input_noise_blocks=("image", "motor"))
+    scale = input_noise_scale(base.model, config)
+    layout = {block.name: block for block in base.model.io_layout}
+    noisy = [i for name in ("image", "motor") for i in range(layout[name].start, layout[name].stop)]
+    assert torch.equal(scale[noisy], torch.full((len(noisy),), 0.2))
+    assert int((scale == 0).sum()) == base.model.io_size - len(noisy)
+
+    targets = torch.rand(6, 400, base.model.io_size) * 1.8 - 0.9
+    kept = targets.clone()
+    inputs = noisy_inputs(targets, scale, seed=4)
+    assert torch.equal(targets, kept)  # the targets themselves are never touched
+    difference = inputs - targets
+    assert float(difference[..., noisy].std()) == pytest.approx(0.2, rel=0.05)
+    assert float(difference[..., scale == 0].abs().max()) == 0.0
+    assert torch.equal(noisy_inputs(targets, scale, seed=4), inputs)  # one seed, one draw
+    assert not torch.equal(noisy_inputs(targets, scale, seed=5), inputs)
+    assert noisy_inputs(targets, torch.zeros_like(scale), seed=4) is None

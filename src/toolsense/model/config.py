@@ -25,6 +25,8 @@ GRIP_SIZE = 1
 FORCE_SIZE = 6
 TACTILE_SIZE = 4
 
+IO_BLOCK_NAMES: tuple[str, ...] = ("image", "motor", "tactile", "force", "grip")
+"""The IO layer's blocks in Table II's order (disabled modalities are left out of a model's)."""
 MOTOR_SOURCES: tuple[str, ...] = ("command", "observed")
 MOTOR_SPACES: tuple[str, ...] = ("joints", "grip_pose")
 OptimizerName = Literal["sgd", "adam"]
@@ -291,6 +293,13 @@ class TrainConfig:
     kitchen these are the steps where the demonstration's tool works in the pot, a tenth or
     less of the 434 for the ladle, where a centimetre decides whether grains come up; with equal
     weights the network's commands there run higher than the demonstrations at 300 ml.
+    ``mtrnn_input_noise`` is the standard deviation of Gaussian noise added, afresh each epoch,
+    to the data that Eq. 4 feeds into the IO layer, on the blocks named in
+    ``mtrnn_input_noise_blocks``, while the error of Eq. 5 is taken against the clean data (0: no
+    noise, as published). This is the Ogata lab's later recipe (their EIPL library): a network
+    that sees perturbed states and is asked for the demonstrated next one learns to pull a
+    perturbed state back to the path. It is in the normalised units of the IO layer ([-0.9, 0.9]);
+    the image block's noise falls on the CAE features, not on the pixels.
     ``device`` "auto" picks CUDA when present. ``checkpoint_every_s`` is the wall time between
     resumable checkpoints (0: after every epoch); resuming reproduces an uninterrupted run exactly.
     """
@@ -310,6 +319,8 @@ class TrainConfig:
     mtrnn_final_learning_rate: float | None = None
     mtrnn_motor_weight: float = 1.0
     mtrnn_focus_weight: float = 1.0
+    mtrnn_input_noise: float = 0.0
+    mtrnn_input_noise_blocks: tuple[str, ...] = ("image", "motor", "grip")
     checkpoint_every_s: float = 30.0
 
     def __post_init__(self) -> None:
@@ -331,6 +342,11 @@ class TrainConfig:
                     self.mtrnn_learning_rate)
         _number("train.mtrnn_motor_weight", self.mtrnn_motor_weight, 0.0, low_open=True)
         _number("train.mtrnn_focus_weight", self.mtrnn_focus_weight, 0.0, low_open=True)
+        _number("train.mtrnn_input_noise", self.mtrnn_input_noise, 0.0)
+        if not isinstance(self.mtrnn_input_noise_blocks, tuple) or not all(
+                name in IO_BLOCK_NAMES for name in self.mtrnn_input_noise_blocks):
+            _fail("train.mtrnn_input_noise_blocks", f"must be a list of IO blocks among "
+                  f"{', '.join(IO_BLOCK_NAMES)}", self.mtrnn_input_noise_blocks)
         for name in ("cae_epochs", "cae_batch_size", "cae_frame_stride", "mtrnn_epochs"):
             _positive_int(f"train.{name}", getattr(self, name))
         _number("train.checkpoint_every_s", self.checkpoint_every_s, 0.0)
@@ -374,7 +390,8 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 
 
 # Fields added after models were first saved; their defaults reproduce the earlier behaviour.
-LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space"})
+LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space",
+                          "mtrnn_input_noise", "mtrnn_input_noise_blocks"})
 
 
 def config_from_dict(cls: type, data: Any, path: str = "") -> Any:

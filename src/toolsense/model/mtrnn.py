@@ -114,15 +114,19 @@ class MTRNN(nn.Module):
         return Rollout(internal=internal, predictions=predictions)
 
     def sequence_losses(self, initial_slow_state: Tensor, targets: Tensor, feedback_rate: float,
-                        io_weights: Tensor | None = None, step_weights: Tensor | None = None) -> Tensor:
+                        io_weights: Tensor | None = None, step_weights: Tensor | None = None,
+                        inputs: Tensor | None = None) -> Tensor:
         """Eq. 5 per sequence, (B,), with the hand-written BPTT as its backward pass.
 
         ``io_weights`` (io,) scales each IO dimension's squared error (1 for all by default;
         a 0/1 mask of the sensor dimensions gives Eq. 8). ``step_weights`` (B, L) scales the
         error of predicting datum t of each sequence (index 0, never predicted, is unused).
+        ``inputs`` (B, L, io): the data fed into the IO layer by Eq. 4 when it is not ``targets``
+        (noisy inputs with clean targets); the error is always taken against ``targets``.
         """
         return sequence_losses(self.weight, self.bias, self.time_constants, initial_slow_state,
-                               targets, feedback_rate, io_weights, step_weights, scratch=self._scratch)
+                               targets, feedback_rate, io_weights, step_weights, inputs=inputs,
+                               scratch=self._scratch)
 
     def perception_losses(self, candidate_slow_states: Tensor, observations: Tensor,
                           sensor_indices: tuple[int, ...] | Tensor,
@@ -168,32 +172,38 @@ def mix_feedback(prediction: Tensor, observation: Tensor, feedback_rate: float) 
 def sequence_losses(weight: Tensor, bias: Tensor, time_constants: Tensor,
                     initial_slow_state: Tensor, targets: Tensor, feedback_rate: float,
                     io_weights: Tensor | None = None, step_weights: Tensor | None = None, *,
-                    scratch: _ScratchPool | None = None) -> Tensor:
+                    inputs: Tensor | None = None, scratch: _ScratchPool | None = None) -> Tensor:
     """Eq. 5 per sequence (B,) as a function of the parameters; backward is the hand-written BPTT.
 
     ``targets`` (B, L, io) are data, not differentiated. Gradients flow to ``weight``, ``bias``
     and ``initial_slow_state`` (B, slow), each only when it requires them. ``io_weights`` (io,)
-    and ``step_weights`` (B, L) scale the squared errors as in `MTRNN.sequence_losses`.
+    and ``step_weights`` (B, L) scale the squared errors as in `MTRNN.sequence_losses`;
+    ``inputs`` (B, L, io), default ``targets``, are the data that Eq. 4 mixes into the IO input.
     """
     weights = _error_weights(io_weights, step_weights, targets)
-    return _SequenceLoss.apply(weight, bias, initial_slow_state, targets, time_constants,
+    if inputs is None:
+        inputs = targets
+    elif inputs.shape != targets.shape:
+        raise ValueError(f"inputs: expected shape {tuple(targets.shape)}, got {tuple(inputs.shape)}")
+    return _SequenceLoss.apply(weight, bias, initial_slow_state, targets, inputs, time_constants,
                                float(feedback_rate), weights, scratch or _ScratchPool())
 
 
 def sequence_losses_eager(model: MTRNN, initial_slow_state: Tensor, targets: Tensor,
                           feedback_rate: float, io_weights: Tensor | None = None,
-                          step_weights: Tensor | None = None) -> Tensor:
+                          step_weights: Tensor | None = None, inputs: Tensor | None = None) -> Tensor:
     """Eq. 5 per sequence by a plain Python loop over `MTRNN.step` under autograd (reference)."""
     batch, length, io = targets.shape
+    inputs = targets if inputs is None else inputs
     weights = _error_weights(io_weights, step_weights, targets).expand(length - 1, io, batch)
     internal = model.initial_state(initial_slow_state)
-    io_input = targets[:, 0]
+    io_input = inputs[:, 0]
     losses = targets.new_zeros(targets.shape[0])
     for t in range(targets.shape[1] - 1):
         internal = model.step(internal, io_input)
         prediction = model.prediction(internal)
         losses = losses + ((prediction - targets[:, t + 1]) ** 2 * weights[t].T).sum(dim=1)
-        io_input = mix_feedback(prediction, targets[:, t + 1], feedback_rate)
+        io_input = mix_feedback(prediction, inputs[:, t + 1], feedback_rate)
     return losses
 
 
@@ -311,18 +321,18 @@ class _SequenceLoss(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, weight: Tensor, bias: Tensor, initial_slow: Tensor, targets: Tensor,
-                time_constants: Tensor, feedback_rate: float, error_weights: Tensor,
+                inputs: Tensor, time_constants: Tensor, feedback_rate: float, error_weights: Tensor,
                 scratch: _ScratchPool) -> Tensor:
-        targets = targets.detach()
+        targets, inputs = targets.detach(), inputs.detach()
         length, batch = targets.shape[1], targets.shape[0]
         scaled = scratch.take((length, weight.shape[0], batch), weight)
         _, squashed = _forward_states(weight.detach(), bias.detach(), time_constants,
-                                      initial_slow.detach(), targets, feedback_rate, scaled)
+                                      initial_slow.detach(), inputs, feedback_rate, scaled)
         scratch.give(scaled)
         io = targets.shape[-1]
         residual = 2.0 * squashed[1:, :io] - 1.0 - targets.permute(1, 2, 0)[1:]
         losses = (residual.square() * error_weights).sum(dim=(0, 1))
-        ctx.save_for_backward(weight, time_constants, squashed, residual, error_weights, targets)
+        ctx.save_for_backward(weight, time_constants, squashed, residual, error_weights, inputs)
         ctx.feedback_rate = feedback_rate
         ctx.slow_size = initial_slow.shape[1]
         ctx.scratch = scratch
@@ -335,7 +345,7 @@ class _SequenceLoss(torch.autograd.Function):
 
         With y = 2 s - 1, 1 - y^2 = 4 s (1 - s); the 4 is folded into g and k W M.
         """
-        weight, time_constants, squashed, residual, error_weights, targets = ctx.saved_tensors
+        weight, time_constants, squashed, residual, error_weights, fed_data = ctx.saved_tensors
         alpha = ctx.feedback_rate
         length, size, batch = squashed.shape
         io = residual.shape[1]
@@ -373,7 +383,7 @@ class _SequenceLoss(torch.autograd.Function):
                 ctx.scratch.give(inputs)
                 total.mul_(2.0 * column_scale).sub_(grad_sum[:, None] * column_scale)
                 if alpha != 1.0:
-                    data = targets.permute(2, 1, 0)[:, :-1].reshape(io, -1)
+                    data = fed_data.permute(2, 1, 0)[:, :-1].reshape(io, -1)
                     total[:, :io].addmm_(steps_grad, data.T, alpha=1.0 - alpha)
                 grad_weight = leak[:, None] * total
             if needs_bias:
@@ -383,4 +393,4 @@ class _SequenceLoss(torch.autograd.Function):
             # Cs(0) is the slow part of u before step 0; there s holds sigmoid(2 Cs(0)).
             grad_slow = grad_internal[0, size - ctx.slow_size:].T.clone()
         ctx.scratch.give(grad_internal, slope)
-        return grad_weight, grad_bias, grad_slow, None, None, None, None, None
+        return grad_weight, grad_bias, grad_slow, None, None, None, None, None, None

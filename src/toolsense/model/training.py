@@ -325,6 +325,27 @@ def motor_loss_weights(config: ModelConfig, motor_weight: float) -> Tensor:
     return weights
 
 
+def input_noise_scale(config: ModelConfig, train: TrainConfig) -> Tensor:
+    """(io,) standard deviation of the training input noise per IO dimension: ``mtrnn_input_noise``
+    on the blocks of ``mtrnn_input_noise_blocks`` that the model has, 0 elsewhere."""
+    scale = torch.zeros(config.io_size)
+    for block in config.io_layout:
+        if block.name in train.mtrnn_input_noise_blocks:
+            scale[block.start:block.stop] = train.mtrnn_input_noise
+    return scale
+
+
+def noisy_inputs(targets: Tensor, noise_scale: Tensor, seed: int) -> Tensor | None:
+    """The IO data fed to the network in one epoch: ``targets`` plus Gaussian noise of
+    ``noise_scale`` (io,) per dimension, drawn from ``seed`` alone (so a resumed run matches);
+    None when there is no noise (the inputs are the targets themselves)."""
+    if not bool((noise_scale > 0).any()):
+        return None
+    generator = torch.Generator().manual_seed(seed)
+    noise = torch.randn(targets.shape, generator=generator, dtype=targets.dtype)
+    return targets + noise.to(targets.device) * noise_scale.to(dtype=targets.dtype)
+
+
 def focus_step_weights(sequences: Sequence[SequenceArrays], train: TrainConfig) -> Tensor | None:
     """(B, L) weights of Eq. 5's errors by step: ``mtrnn_focus_weight`` at each sequence's focus
     steps, 1 elsewhere; None when the weight is 1 (every step alike, as published)."""
@@ -367,12 +388,14 @@ def _train_mtrnn(targets: Tensor, step_weights: Tensor | None, config: RunConfig
     io_weights = motor_loss_weights(config.model, train.mtrnn_motor_weight).to(device)
     if step_weights is not None:
         step_weights = step_weights.to(device=device, dtype=targets.dtype)
+    noise_scale = input_noise_scale(config.model, train).to(device)
     for epoch in range(start, train.mtrnn_epochs):
         for group in optimizer.param_groups:  # a function of the epoch alone, so a resumed run matches
             group["lr"] = annealed_learning_rate(train, epoch)
         optimizer.zero_grad(set_to_none=True)
+        inputs = noisy_inputs(targets, noise_scale, _seed(config, 3, epoch))
         loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train, io_weights,
-                                     step_weights).sum()
+                                     step_weights, inputs).sum()
         loss.backward()
         if train.mtrnn_gradient_clip > 0:
             torch.nn.utils.clip_grad_norm_([mtrnn.weight, mtrnn.bias, slow_table],
