@@ -141,6 +141,8 @@ def train(
     out: Path = typer.Option(..., help="model folder (created; a rerun resumes training)"),
     preset: str = typer.Option("quick", help="model preset: tiny | quick | paper"),
     modalities: str = typer.Option("image,force,tactile", help="inputs besides motor and grip"),
+    encoder: str = typer.Option("cae", help="image encoder: cae (Table I's 15 global features) | keypoints "
+                                            "(spatial-softmax points and a few global features)"),
     mtrnn_epochs: Optional[int] = typer.Option(None, min=1, help="MTRNN epochs (default: the preset's)"),
     motor_source: Optional[str] = typer.Option(None, help="motor values: command (the joint targets sent) | observed "
                                                "(the measured angles); default: the preset's (command)"),
@@ -170,12 +172,12 @@ def train(
     from .data.episodes import DatasetError
     from .experiments.datasets import load_sequences
     from .model import ModelFormatError, SequenceFormatError, TrainingStateError, load_model, rich_progress
-    from .model.config import ConfigError, Modalities, preset as model_preset
+    from .model.config import ConfigError, Modalities, preset as model_preset, with_image_encoder
 
     try:
         import dataclasses
 
-        config = model_preset(preset, Modalities.parse(modalities))
+        config = with_image_encoder(model_preset(preset, Modalities.parse(modalities)), encoder)
         overrides = {"mtrnn_epochs": mtrnn_epochs, "mtrnn_learning_rate": mtrnn_learning_rate,
                      "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
                      "mtrnn_focus_weight": mtrnn_focus_weight, "mtrnn_input_noise": mtrnn_input_noise,

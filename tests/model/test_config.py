@@ -83,6 +83,11 @@ def test_experiment_2_has_the_five_input_sets() -> None:
     (lambda: TrainConfig(device="tpu"), "train.device"),
     (lambda: TrainConfig(mtrnn_learning_rate=-1.0), "train.mtrnn_learning_rate"),
     (lambda: TrainConfig(mtrnn_focus_weight=0.0), "train.mtrnn_focus_weight"),
+    (lambda: TrainConfig(mtrnn_input_noise=-0.1), "train.mtrnn_input_noise"),
+    (lambda: TrainConfig(mtrnn_input_noise_blocks=("image", "smell")), "train.mtrnn_input_noise_blocks"),
+    (lambda: CAEConfig(encoder="vit"), "cae.encoder"),
+    (lambda: CAEConfig(keypoints=0), "cae.keypoints"),
+    (lambda: CAEConfig(keypoint_sigma=0.0), "cae.keypoint_sigma"),
     (lambda: ModelConfig(motor_space="cartesian"), "model.motor_space"),
     (lambda: Modalities(image=False, force=False, tactile=False), "modalities"),
     (lambda: Modalities.parse("image,smell"), "modalities"),
@@ -114,11 +119,15 @@ def test_json_with_unknown_missing_or_mistyped_fields_is_refused() -> None:
 def test_a_file_written_before_the_later_fields_takes_their_defaults() -> None:
     document = preset("quick").to_dict()
     for name in LATER_FIELDS:
-        del document["model" if name in document["model"] else "train"][name]
-    train = RunConfig.from_dict(document).train
+        section = next(part for part in (document["model"], document["model"]["cae"], document["train"])
+                       if name in part)
+        del section[name]
+    config = RunConfig.from_dict(document)
+    train = config.train
     assert train.mtrnn_final_learning_rate is None and train.mtrnn_motor_weight == 1.0
-    assert train.mtrnn_focus_weight == 1.0
-    assert RunConfig.from_dict(document).model.motor_space == "joints"
+    assert train.mtrnn_focus_weight == 1.0 and train.mtrnn_input_noise == 0.0
+    assert config.model.motor_space == "joints" and config.model.cae.encoder == "cae"
+    assert config == preset("quick")
 
 
 def test_with_modalities_changes_only_the_modalities() -> None:

@@ -14,6 +14,10 @@ import torch
 from torch import Tensor, nn
 
 from toolsense.model.config import CAEConfig
+from toolsense.model.frames import FrameFeatures, strided_conv, images_to_tensor
+from toolsense.model.keypoints import KeypointDecoder, KeypointEncoder
+
+__all__ = ["CAE", "ImageDecoder", "ImageEncoder", "encode_frames", "images_to_tensor", "reconstruction_loss"]
 
 
 def _initialise(layers: nn.Module, generator: torch.Generator) -> None:
@@ -40,21 +44,14 @@ def _initialise(layers: nn.Module, generator: torch.Generator) -> None:
             module.bias.zero_()
 
 
-def _conv(config: CAEConfig, transposed: bool, in_channels: int, out_channels: int,
-          device: torch.device | str) -> nn.Module:
-    layer_type = nn.ConvTranspose2d if transposed else nn.Conv2d
-    return nn.utils.skip_init(layer_type, in_channels, out_channels, config.kernel_size,
-                              stride=config.stride, padding=config.padding, device=device)
-
-
-class ImageEncoder(nn.Sequential):
+class ImageEncoder(FrameFeatures, nn.Sequential):
     """Table I layers 1-7: image (N, 3, H, W) in [0, 1] -> features (N, F) in (0, 1)."""
 
     def __init__(self, config: CAEConfig, device: torch.device | str = "cpu"):
         channels = (3, *config.channels)
         layers: list[nn.Module] = []
         for in_channels, out_channels in zip(channels[:-1], channels[1:]):
-            layers += [_conv(config, False, in_channels, out_channels, device), nn.ReLU()]
+            layers += [strided_conv(config, False, in_channels, out_channels, device), nn.ReLU()]
         flat = int(np.prod(config.bottleneck_shape))
         centre = nn.utils.skip_init(nn.Linear, config.hidden_size, config.feature_size,
                                     device=device)
@@ -64,12 +61,6 @@ class ImageEncoder(nn.Sequential):
                    nn.ReLU(), centre, nn.Sigmoid()]
         super().__init__(*layers)
         self.config = config
-
-    def features(self, images: np.ndarray | Tensor) -> Tensor:
-        """Features of uint8 images (N, H, W, 3), on this encoder's device; no gradient kept."""
-        device = next(self.parameters()).device
-        with torch.no_grad():
-            return self(images_to_tensor(images, self.config, device))
 
 
 class ImageDecoder(nn.Sequential):
@@ -84,24 +75,26 @@ class ImageDecoder(nn.Sequential):
             nn.Unflatten(1, config.bottleneck_shape)]
         channels = (3, *config.channels)[::-1]
         for in_channels, out_channels in zip(channels[:-1], channels[1:]):
-            layers += [_conv(config, True, in_channels, out_channels, device), nn.ReLU()]
+            layers += [strided_conv(config, True, in_channels, out_channels, device), nn.ReLU()]
         super().__init__(*layers)
 
 
 class CAE(nn.Module):
     """Encoder and decoder together; train with `reconstruction_loss`.
 
-    ``generator`` draws the initial weights; ``None`` leaves them uninitialised, for a model
-    whose weights are loaded next. ``device="meta"`` builds the layers without memory, for
-    their shapes alone.
+    ``config.encoder`` chooses the pair: ``cae``, Table I's; ``keypoints``, the spatial-attention
+    autoencoder of `toolsense.model.keypoints`. ``generator`` draws the initial weights; ``None``
+    leaves them uninitialised, for a model whose weights are loaded next. ``device="meta"``
+    builds the layers without memory, for their shapes alone.
     """
 
     def __init__(self, config: CAEConfig, *, generator: torch.Generator | None,
                  device: torch.device | str = "cpu"):
         super().__init__()
         self.config = config
-        self.encoder = ImageEncoder(config, device)
-        self.decoder = ImageDecoder(config, device)
+        keypoints = config.encoder == "keypoints"
+        self.encoder: ImageEncoder | KeypointEncoder = (KeypointEncoder if keypoints else ImageEncoder)(config, device)
+        self.decoder: nn.Module = (KeypointDecoder if keypoints else ImageDecoder)(config, device)
         if generator is not None:
             _initialise(self, generator)
 
@@ -109,23 +102,12 @@ class CAE(nn.Module):
         return self.decoder(self.encoder(images))
 
 
-def images_to_tensor(images: np.ndarray | Tensor, config: CAEConfig,
-                     device: torch.device | str = "cpu") -> Tensor:
-    """uint8 (N, H, W, 3) -> float (N, 3, H, W) times ``pixel_scale`` (channels-last memory)."""
-    tensor = torch.as_tensor(images)
-    expected = (config.image_height, config.image_width, 3)
-    if tensor.dtype != torch.uint8 or tensor.dim() != 4 or tuple(tensor.shape[1:]) != expected:
-        raise ValueError(f"images: expected uint8 (N, {expected[0]}, {expected[1]}, 3), got "
-                         f"{tensor.dtype} {tuple(tensor.shape)}")
-    return tensor.to(device).permute(0, 3, 1, 2).float().mul_(config.pixel_scale)
-
-
 def reconstruction_loss(reconstruction: Tensor, target: Tensor) -> Tensor:
     """Eq. 1: E = 0.5 * sum of squared errors over every pixel of every image."""
     return 0.5 * (reconstruction - target).square().sum()
 
 
-def encode_frames(encoder: ImageEncoder, images: np.ndarray, batch_size: int = 256) -> np.ndarray:
+def encode_frames(encoder: ImageEncoder | KeypointEncoder, images: np.ndarray, batch_size: int = 256) -> np.ndarray:
     """Features (N, F) float32 of many uint8 frames, in batches to bound memory."""
     parts = [encoder.features(images[start:start + batch_size]).cpu().numpy()
              for start in range(0, len(images), batch_size)]

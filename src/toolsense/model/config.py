@@ -25,6 +25,7 @@ GRIP_SIZE = 1
 FORCE_SIZE = 6
 TACTILE_SIZE = 4
 
+IMAGE_ENCODERS: tuple[str, ...] = ("cae", "keypoints")
 IO_BLOCK_NAMES: tuple[str, ...] = ("image", "motor", "tactile", "force", "grip")
 """The IO layer's blocks in Table II's order (disabled modalities are left out of a model's)."""
 MOTOR_SOURCES: tuple[str, ...] = ("command", "observed")
@@ -63,6 +64,12 @@ class CAEConfig:
 
     Images enter as uint8 in [0, 255] and are multiplied by ``pixel_scale`` (default 1/255, so the
     network sees and reconstructs [0, 1]); the paper feeds raw images and does not state a scale.
+
+    ``encoder``: ``cae``, Table I's autoencoder; ``keypoints``, a spatial-attention autoencoder
+    (`toolsense.model.keypoints`) whose first ``2 * keypoints`` features are the (x, y) positions
+    of ``keypoints`` spatial-softmax points (at ``keypoint_temperature``) on the map after the
+    ``channels`` convolutions, the rest global features; its decoder paints each point as a
+    Gaussian of std ``keypoint_sigma`` (in image widths and heights).
     """
 
     image_height: int = 96
@@ -74,6 +81,10 @@ class CAEConfig:
     hidden_size: int = 254
     feature_size: int = 15
     pixel_scale: float = 1.0 / 255.0
+    encoder: str = "cae"
+    keypoints: int = 5
+    keypoint_temperature: float = 1.0
+    keypoint_sigma: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("image_height", "image_width", "kernel_size", "stride", "hidden_size",
@@ -86,6 +97,14 @@ class CAEConfig:
         for width in self.channels:
             _positive_int("cae.channels", width)
         _number("cae.pixel_scale", self.pixel_scale, 0.0, low_open=True)
+        if self.encoder not in IMAGE_ENCODERS:
+            _fail("cae.encoder", f"must be one of {', '.join(IMAGE_ENCODERS)}", self.encoder)
+        _positive_int("cae.keypoints", self.keypoints)
+        _number("cae.keypoint_temperature", self.keypoint_temperature, 0.0, low_open=True)
+        _number("cae.keypoint_sigma", self.keypoint_sigma, 0.0, low_open=True)
+        if self.encoder == "keypoints" and self.feature_size <= 2 * self.keypoints:
+            _fail("cae.feature_size", f"must exceed twice cae.keypoints ({self.keypoints}): the "
+                  "rest are the global features", self.feature_size)
         _, height, width = self.bottleneck_shape
         for name, size, encoded in (("image_height", self.image_height, height),
                                     ("image_width", self.image_width, width)):
@@ -101,6 +120,11 @@ class CAEConfig:
         for _ in self.channels:
             size = (size - 1) * self.stride - 2 * self.padding + self.kernel_size
         return size
+
+    @property
+    def global_feature_size(self) -> int:
+        """The keypoint encoder's global features (after the 2 K point coordinates)."""
+        return self.feature_size - 2 * self.keypoints
 
     @property
     def bottleneck_shape(self) -> tuple[int, int, int]:
@@ -391,7 +415,8 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 
 # Fields added after models were first saved; their defaults reproduce the earlier behaviour.
 LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space",
-                          "mtrnn_input_noise", "mtrnn_input_noise_blocks"})
+                          "mtrnn_input_noise", "mtrnn_input_noise_blocks", "encoder", "keypoints",
+                          "keypoint_temperature", "keypoint_sigma"})
 
 
 def config_from_dict(cls: type, data: Any, path: str = "") -> Any:
@@ -491,3 +516,25 @@ def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
         raise ConfigError(f"config field 'preset': must be one of {', '.join(PRESET_NAMES)}, "
                           f"got {shown(name)}")
     return run
+
+
+def with_image_encoder(run: RunConfig, encoder: str) -> RunConfig:
+    """``run`` with its image encoder swapped: ``cae`` leaves it as it is; ``keypoints`` puts the
+    spatial-attention autoencoder in the CAE's place, sized for the preset's images.
+
+    The keypoint encoder keeps the CAE's feature count (15 at Table I's size: 5 points, 5 global
+    features), so the MTRNN and its IO layer are the same size. Its attention map is a quarter of
+    the image each way (two strided convolutions: 24 x 32 at 128 x 96), fine enough to place a
+    block to 4 pixels before the softmax interpolates between cells.
+    """
+    if encoder not in IMAGE_ENCODERS:
+        _fail("cae.encoder", f"must be one of {', '.join(IMAGE_ENCODERS)}", encoder)
+    if encoder == "cae":
+        return run
+    cae = run.model.cae
+    small = cae.image_height < 32
+    keypoint_cae = dataclasses.replace(
+        cae, encoder="keypoints", channels=(4, 8) if small else (16, 32),
+        hidden_size=8 if small else 64, keypoints=max(1, cae.feature_size // 3),
+        feature_size=cae.feature_size)
+    return dataclasses.replace(run, model=dataclasses.replace(run.model, cae=keypoint_cae))
