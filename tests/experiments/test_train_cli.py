@@ -57,3 +57,15 @@ def test_train_on_recorded_episodes_then_resume(tmp_path):
     refused = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "c2"), "--preset", "tiny",
                                   "--mtrnn-final-learning-rate", "1"])  # above the starting rate
     assert refused.exit_code == 2 and "mtrnn_final_learning_rate" in refused.output
+    recipe = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "recipe"), "--preset", "tiny",
+                                 "--mtrnn-epochs", "3", "--encoder", "keypoints", "--mtrnn-input-noise", "0.1",
+                                 "--mtrnn-input-noise-blocks", "image+motor", "--train-feedback-rate", "0.5"])
+    assert recipe.exit_code == 0, recipe.output
+    config = json.loads((tmp_path / "recipe" / "model.json").read_text())["config"]
+    assert config["model"]["cae"]["encoder"] == "keypoints" and config["model"]["mtrnn"]["feedback_rate_train"] == 0.5
+    assert (config["train"]["mtrnn_input_noise"], config["train"]["mtrnn_input_noise_blocks"]) == (0.1, ["image", "motor"])
+    for flag, value, field in (("--encoder", "vit", "cae.encoder"), ("--mtrnn-input-noise", "-1", "mtrnn_input_noise"),
+                               ("--mtrnn-input-noise-blocks", "image,smell", "mtrnn_input_noise_blocks")):
+        refused = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "r"), "--preset", "tiny",
+                                      flag, value])
+        assert refused.exit_code == 2 and field in refused.output and "Traceback" not in refused.output, refused.output
