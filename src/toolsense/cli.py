@@ -172,7 +172,7 @@ def train(
     from .data.episodes import DatasetError
     from .experiments.datasets import load_sequences
     from .model import ModelFormatError, SequenceFormatError, TrainingStateError, load_model, rich_progress
-    from .model.config import ConfigError, Modalities, preset as model_preset, with_image_encoder
+    from .model.config import ConfigError, Modalities, parse_names, preset as model_preset, with_image_encoder
 
     try:
         import dataclasses
@@ -181,8 +181,8 @@ def train(
         overrides = {"mtrnn_epochs": mtrnn_epochs, "mtrnn_learning_rate": mtrnn_learning_rate,
                      "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
                      "mtrnn_focus_weight": mtrnn_focus_weight, "mtrnn_input_noise": mtrnn_input_noise,
-                     "mtrnn_input_noise_blocks": None if mtrnn_input_noise_blocks is None else tuple(
-                         name.strip() for name in mtrnn_input_noise_blocks.replace("+", ",").split(",") if name.strip())}
+                     "mtrnn_input_noise_blocks": None if mtrnn_input_noise_blocks is None
+                     else parse_names(mtrnn_input_noise_blocks)}
         config = dataclasses.replace(config, train=dataclasses.replace(
             config.train, **{name: value for name, value in overrides.items() if value is not None}))
         motor = {"motor_source": motor_source, "motor_space": motor_space}

@@ -162,6 +162,11 @@ class MTRNNConfig:
             _number(f"mtrnn.{name}", getattr(self, name), 0.0, 1.0)
 
 
+def parse_names(text: str) -> tuple[str, ...]:
+    """``"image,force"`` or ``"image+force"`` (the CLI's spellings of a list of names) as names."""
+    return tuple(part.strip() for part in text.replace("+", ",").split(",") if part.strip())
+
+
 @dataclass(frozen=True)
 class IOBlock:
     """One modality's slice of the MTRNN IO vector."""
@@ -198,7 +203,7 @@ class Modalities:
     @classmethod
     def parse(cls, text: str) -> Modalities:
         """Parse ``"image,force,tactile"`` or ``"image+force"`` (the CLI's spelling)."""
-        names = [part.strip() for part in text.replace("+", ",").split(",") if part.strip()]
+        names = parse_names(text)
         unknown = sorted(set(names) - {"image", "force", "tactile"})
         if unknown:
             _fail("modalities", "names must be among image, force, tactile", ",".join(unknown))

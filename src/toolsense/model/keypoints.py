@@ -24,6 +24,13 @@ from toolsense.model.config import CAEConfig
 from toolsense.model.frames import FrameFeatures, strided_conv
 
 
+def _cell_centres(height: int, width: int, like: Tensor) -> tuple[Tensor, Tensor]:
+    """x and y of a map's cell centres in [0, 1]: (j + 0.5) / w and (i + 0.5) / h."""
+    xs = (torch.arange(width, dtype=like.dtype, device=like.device) + 0.5) / width
+    ys = (torch.arange(height, dtype=like.dtype, device=like.device) + 0.5) / height
+    return xs, ys
+
+
 def spatial_softmax_points(logits: Tensor, temperature: float = 1.0) -> Tensor:
     """Expected (x, y) positions (N, K, 2), in [0, 1], of the softmax of logits (N, K, h, w).
 
@@ -33,8 +40,7 @@ def spatial_softmax_points(logits: Tensor, temperature: float = 1.0) -> Tensor:
     batch, count, height, width = logits.shape
     weights = torch.softmax(logits.reshape(batch, count, height * width) / temperature, dim=-1)
     weights = weights.reshape(batch, count, height, width)
-    xs = (torch.arange(width, dtype=logits.dtype, device=logits.device) + 0.5) / width
-    ys = (torch.arange(height, dtype=logits.dtype, device=logits.device) + 0.5) / height
+    xs, ys = _cell_centres(height, width, logits)
     x = (weights.sum(dim=2) * xs).sum(dim=-1)
     y = (weights.sum(dim=3) * ys).sum(dim=-1)
     return torch.stack([x, y], dim=-1)
@@ -42,8 +48,7 @@ def spatial_softmax_points(logits: Tensor, temperature: float = 1.0) -> Tensor:
 
 def gaussian_heatmaps(points: Tensor, height: int, width: int, sigma: float) -> Tensor:
     """Heat maps (N, K, h, w) with a Gaussian of std ``sigma`` (in [0, 1] units) at each point."""
-    xs = (torch.arange(width, dtype=points.dtype, device=points.device) + 0.5) / width
-    ys = (torch.arange(height, dtype=points.dtype, device=points.device) + 0.5) / height
+    xs, ys = _cell_centres(height, width, points)
     dx = (xs[None, None, None, :] - points[..., 0, None, None]) ** 2
     dy = (ys[None, None, :, None] - points[..., 1, None, None]) ** 2
     return torch.exp(-(dx + dy) / (2.0 * sigma ** 2))
