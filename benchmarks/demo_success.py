@@ -1,7 +1,7 @@
 """Success of the scripted demonstrator and its wrong variants over the ingredient catalogue.
 
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
-              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01]
+              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01] [--tracking '{"integral": 1}']
               [--layout '{"pot_radius": 0.075}'] [--scoop '{"start": -0.03, "end": 0.03}']
               [--slide '{"yaw_range_deg": [-45, 45]}'] [--world '{"wrist_spring": 300}']
 
@@ -18,6 +18,8 @@ those trials apart as well (``--amounts catalogue`` runs only them). ``--joint-e
 a smooth error of about that size (RMS) to each arm joint of the executed plan, two sinusoids of
 3-9 s periods with seeded phases, the kind of slow drift a learned policy's commands show
 (``benchmarks/rollout_precision.py`` measures a model's): how precise a policy must be.
+``--tracking '{"integral": 1}'`` lets the demonstrator correct the deviation it measures in the
+arm's angles (``toolsense.control.tracking``): how much of that error re-planning takes back.
 ``--layout``, ``--scoop``, ``--slide`` and ``--world`` override the kitchen's layout, the ladle's
 scoop, the turner's slide and the world's settings over the preset (JSON, as in
 ``ladle_scoop.py``): what the kitchen's proportions, the robot and the demonstrator's habits do
@@ -28,6 +30,7 @@ Trials run in at most 2 processes (the machine is shared).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -40,31 +43,20 @@ import toolsense  # noqa: E402,F401
 from toolsense.world import Kitchen, default_catalogue  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
 from toolsense.control.demonstrator import expected_load_g  # noqa: E402
+from toolsense.control.tracking import BLIND, TrackingSettings, smooth_joint_error  # noqa: E402
 from toolsense.world.scripted import ScoopSettings, SlideSettings  # noqa: E402
 from overrides import layout_from, scoop_settings, slide_settings, world_from  # noqa: E402
 
 
-def smooth_joint_error(size: float, seed: int):
-    """A function adding a slow, seeded error of RMS about ``size`` rad to each arm joint of a plan."""
-    def perturb(actions: np.ndarray) -> np.ndarray:
-        rng = np.random.default_rng(seed + 77)
-        t = np.arange(len(actions))[:, None]
-        phase, period = rng.uniform(0.0, 2 * np.pi, (2, 6)), rng.uniform(30.0, 90.0, (2, 6))  # steps at 10 Hz
-        waves = np.sin(2 * np.pi * t / period[0] + phase[0]) + np.sin(2 * np.pi * t / period[1] + phase[1])
-        out = actions.copy()
-        out[:, :6] += size * waves  # each sinusoid has RMS 1/sqrt(2): the sum about 1
-        return out
-    return perturb
-
-
 def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0,
-              scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings()) -> dict:
+              scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
+              tracking: TrackingSettings = BLIND) -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import demonstration_trial
 
-    perturb = smooth_joint_error(joint_error, seed) if joint_error > 0 else None
+    offsets = smooth_joint_error(joint_error, kitchen.config.motion_steps, seed) if joint_error > 0 else None
     record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000),
-                                          scoop=scoop, slide=slide, perturb=perturb)
+                                          scoop=scoop, slide=slide, offsets=offsets, tracking=tracking)
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
             "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
             "failure": record.failure}
@@ -80,7 +72,7 @@ def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
 
 
 def _job(args: tuple) -> list[dict]:
-    name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text = args
+    name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text, tracking = args
     kitchen = Kitchen(default_catalogue()[name], amount, world_from(preset, world_text).replace(render=False),
                       layout_from(layout_text))
     scoop, slide = scoop_settings(scoop_text), slide_settings(slide_text)
@@ -89,7 +81,7 @@ def _job(args: tuple) -> list[dict]:
     for variant in variants:
         for seed in seeds:
             try:
-                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide)
+                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide, tracking)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
@@ -108,6 +100,9 @@ def main() -> None:
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--joint-error", type=float, default=0.0, help="rad: a smooth error on every arm joint")
+    parser.add_argument("--tracking", default="{}", help="TrackingSettings fields as JSON: how the demonstrator "
+                        "corrects the arm's deviation from its plan ('{\"integral\": 1}': drift rejected; "
+                        "default: blind)")
     parser.add_argument("--layout", default="{}", help="KitchenLayout fields as JSON (e.g. pot_radius)")
     parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt, entry_tip in degrees)")
     parser.add_argument("--slide", default="{}", help="SlideSettings fields as JSON (yaw_range_deg)")
@@ -119,6 +114,7 @@ def main() -> None:
     scoop_settings(args.scoop)
     slide_settings(args.slide)
     world_from(args.preset, args.world)
+    tracking = TrackingSettings(**json.loads(args.tracking))
     catalogue = default_catalogue()
     names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
     variants = [v for v in args.variants.split(",") if v]
@@ -132,7 +128,7 @@ def main() -> None:
             amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
             jobs.append((name, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
-                         args.layout, args.scoop, args.slide, args.world))
+                         args.layout, args.scoop, args.slide, args.world, tracking))
     start = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:

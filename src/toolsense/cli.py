@@ -99,6 +99,11 @@ def collect(
     repetitions: Optional[int] = typer.Option(None, min=1, help="episodes per ingredient and amount (default: the "
                                               "preset's; the paper's 4). Episode seeds do not depend on it, so "
                                               "more repetitions in a folder of fewer add episodes to it"),
+    joint_error: float = typer.Option(0.0, min=0.0, max=0.1, help="rad: recovery demonstrations (DART): every "
+                                      "command sent is perturbed by a smooth joint error this size, and the "
+                                      "demonstrator corrects what it sees of it (its command is the one recorded)"),
+    recovery_gain: float = typer.Option(0.5, min=0.0, max=1.0, help="with --joint-error: the fraction of the arm's "
+                                        "deviation from its plan the demonstrator corrects each step"),
 ) -> None:
     """Record the training demonstrations (paper: 6 ingredients x 2 amounts x 4 repetitions)."""
     import dataclasses
@@ -116,6 +121,11 @@ def collect(
         settings = dataclasses.replace(settings, max_attempts=max_attempts)
     if repetitions is not None:
         settings = dataclasses.replace(settings, repetitions=repetitions)
+    if joint_error > 0:
+        from .control.tracking import TrackingSettings
+
+        settings = dataclasses.replace(settings, joint_error=joint_error,
+                                       tracking=TrackingSettings(proportional=recovery_gain))
     file = str(ingredients_file) if ingredients_file else None
     try:
         total = len(plan_specs(settings, file))

@@ -15,6 +15,7 @@ import pytest
 
 import toolsense  # noqa: F401
 from toolsense.control.demonstrator import Demonstrator, demonstration_trial
+from toolsense.control.tracking import ROBUST
 from toolsense.world import ENV_ID, Kitchen, default_catalogue, world_preset
 from toolsense.world.judge import StageRecord
 
@@ -57,24 +58,15 @@ def test_the_correct_demonstration_serves_and_each_wrong_one_fails(catalogue, wo
     kitchen.close()
 
 
-def test_the_perturbed_plan_is_the_one_executed(catalogue, world):
+def test_a_perturbed_plan_fails_blind_and_serves_when_the_demonstrator_corrects_it(catalogue, world):
     kitchen = Kitchen(catalogue["bacon"], 1, world)
-    seen = []
-
-    def unchanged(actions):
-        seen.append(actions.shape)
-        return actions
-
-    def off_by(actions):
-        shifted = actions.copy()
-        shifted[:, :6] += 0.05  # rad on every arm joint: the blade misses the block by centimetres
-        return shifted
-
+    offsets = np.zeros((world.motion_steps, 8))
+    offsets[:, :6] = 0.05  # rad on every arm joint: the blade misses the block by centimetres
     plain = demonstration_trial(kitchen, SEED)[0]
-    assert demonstration_trial(kitchen, SEED, perturb=unchanged)[0] == plain
-    assert seen == [(world.motion_steps, 8)]
-    perturbed = demonstration_trial(kitchen, SEED, perturb=off_by)[0]
-    assert plain.success and not perturbed.success
+    assert demonstration_trial(kitchen, SEED, offsets=np.zeros_like(offsets))[0] == plain
+    blind = demonstration_trial(kitchen, SEED, offsets=offsets)[0]
+    corrected = demonstration_trial(kitchen, SEED, offsets=offsets, tracking=ROBUST)[0]
+    assert plain.success and not blind.success and corrected.success, (blind.failure, corrected.failure)
     kitchen.close()
 
 

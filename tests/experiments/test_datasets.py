@@ -63,3 +63,38 @@ def test_sequences_get_focus_only_from_episodes_that_name_their_tool(tmp_path):
     assert first.focus is None
     assert second.focus.dtype == np.bool_ and second.focus.shape == (14,)
     assert not second.focus.any()  # held still at the stirring pose, a turner's blade would be 12 cm above the rim
+
+
+def test_a_recovery_demonstration_feeds_the_perturbed_commands_and_asks_for_the_corrections(tmp_path):
+    from toolsense.control.demonstrator import demonstrator_planner
+    from toolsense.control.tracking import RECOVERY, smooth_joint_error
+
+    world = world_preset("tiny").replace(stir_steps=10)
+    kitchen = Kitchen(default_catalogue()["bread"], 1, world)
+    planner = demonstrator_planner(np.random.default_rng(3), joint_error=0.015, tracking=RECOVERY)
+    episode, _ = record_episode(kitchen, seed=3, planner=planner)
+    kitchen.close()
+    assert episode.meta.demonstrator["joint_error"] == 0.015
+    offsets = smooth_joint_error(0.015, world.motion_steps, episode.meta.demonstrator["joint_error_seed"])
+    stir = world.stir_steps
+    np.testing.assert_array_equal(episode.executed[:stir], episode.command[:stir])
+    sent_minus_recorded = episode.executed[stir:] - episode.command[stir:]
+    # the perturbation is what separates them (rows the joints' speed limit clipped aside)
+    close = np.all(np.abs(sent_minus_recorded - offsets) < 1e-5, axis=1)
+    assert close.mean() > 0.9
+    path = write_episode(tmp_path / "bread_1_rep0.h5", episode)
+    np.testing.assert_array_equal(read_episode(path, images=False).executed, episode.executed.astype(np.float32))
+    sequence = load_sequences(tmp_path, world.image_height, world.image_width, "command")[0]
+    np.testing.assert_array_equal(sequence.joints, episode.command[:, :7].astype(np.float32))
+    np.testing.assert_array_equal(sequence.motor_input, episode.executed[:, :7].astype(np.float32))
+    np.testing.assert_array_equal(sequence.fed().joints, sequence.motor_input)
+    assert load_sequences(tmp_path, world.image_height, world.image_width, "observed")[0].motor_input is None
+
+
+def test_a_clean_demonstration_records_no_executed_commands(tmp_path):
+    world = world_preset("tiny").replace(stir_steps=10, motion_steps=4)
+    episode, _ = record_episode(Kitchen(default_catalogue()["bread"], 1, world), seed=0, planner=still)
+    assert episode.executed is None
+    path = write_episode(tmp_path / "bread_1_rep0.h5", episode)
+    assert read_episode(path, images=False).executed is None
+    assert load_sequences(tmp_path, world.image_height, world.image_width, "command")[0].motor_input is None

@@ -260,3 +260,27 @@ def test_input_noise_falls_on_the_chosen_blocks_and_leaves_the_targets_clean() -
     assert torch.equal(noisy_inputs(targets, scale, seed=4), inputs)  # one seed, one draw
     assert not torch.equal(noisy_inputs(targets, scale, seed=5), inputs)
     assert noisy_inputs(targets, torch.zeros_like(scale), seed=4) is None
+
+
+def test_a_model_fed_perturbed_motor_values_learns_to_answer_them(tmp_path, make_sequences) -> None:
+    """Recovery demonstrations: fed the perturbed commands and asked for the demonstrated ones,
+    the network's next motor values come closer to the demonstration than a model trained on
+    clean data only, when both are fed the same perturbed motor values."""
+    base = preset("tiny")
+    clean = make_sequences(base.model.cae, per_family=2, length=24)
+    rng = np.random.default_rng(0)
+    perturbed = [dataclasses.replace(s, motor_input=(s.joints + rng.normal(0.0, 0.15, s.joints.shape)).astype(np.float32))
+                 for s in clean]
+    plain = train_model(clean, base, tmp_path / "clean")
+    recovering = train_model(perturbed, base, tmp_path / "recovery")
+    assert plain.data_fingerprint != recovering.data_fingerprint
+    motor = [i for block in base.model.io_layout if block.name == "motor" for i in range(block.start, block.stop)]
+
+    def motor_error(model) -> float:
+        fed = torch.as_tensor(np.stack([model.io_matrix(s.fed()) for s in perturbed]))
+        wanted = torch.as_tensor(np.stack([model.io_matrix(s) for s in perturbed]))
+        predictions = model.rollout(model.initial_slow_states(), fed, 1.0).predictions
+        steps = min(predictions.shape[1], wanted.shape[1] - 1)
+        return float(((predictions[:, :steps] - wanted[:, 1:steps + 1])[..., motor] ** 2).mean())
+
+    assert motor_error(recovering) < motor_error(plain)

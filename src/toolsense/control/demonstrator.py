@@ -42,6 +42,7 @@ from ..world.kitchen import Kitchen
 from ..world.scene import LEVEL_TILT, TURNER_BLADE
 from ..world.scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
                               pose_with_lowest_at, turn_in_place)
+from .tracking import BLIND, PlanFollower, TrackingSettings, smooth_joint_error
 
 VARIANTS = ("correct", "wrong_tool", "weak_grip", "wrong_tilt")
 
@@ -316,14 +317,15 @@ class Demonstrator:
 def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                         rng: np.random.Generator | None = None,
                         scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
-                        perturb: Callable[[np.ndarray], np.ndarray] | None = None
+                        offsets: np.ndarray | None = None, tracking: TrackingSettings = BLIND
                         ) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
     The fixed stirring, the gap, then the planned motion part; the natural variation draws from
     ``rng`` (default: seeded with ``seed``), the ladle scoops with ``scoop``, the turner slides
-    with ``slide``. ``perturb`` maps the planned actions (steps, 8) to those executed: how
-    precisely a policy must follow the plan.
+    with ``slide``. ``offsets`` (steps, 8) are added to every command sent (how precisely a
+    policy must follow the plan); ``tracking`` says how the demonstrator corrects what it sees
+    of them (`toolsense.control.tracking`; blind by default).
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     """
     kitchen.perception_part(seed)
@@ -333,21 +335,32 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                                         scoop, slide).plan(kitchen)
     except IKError as error:
         return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
-    if perturb is not None:
-        actions = perturb(actions)
-    for action in actions:
-        kitchen.step(action)
+    follower = PlanFollower(kitchen, actions, tracking, offsets)
+    for step in range(len(follower)):
+        kitchen.step(follower(step)[1])
         monitor.observe()
     return monitor.verdict(), choices
 
 
-def demonstrator_planner(rng: np.random.Generator, variant: str = "correct") -> Callable[[Kitchen], tuple[np.ndarray, dict]]:
-    """A ``MotionPlanner`` for ``toolsense.data.recording``: kitchen -> (actions, choices dict)."""
+def demonstrator_planner(rng: np.random.Generator, variant: str = "correct", joint_error: float = 0.0,
+                         tracking: TrackingSettings = BLIND) -> Callable[[Kitchen], tuple[Any, dict]]:
+    """A ``MotionPlanner`` for ``toolsense.data.recording``: kitchen -> (motion, choices dict).
+
+    ``joint_error`` > 0 (rad) perturbs every command sent by a smooth error of that size, seeded
+    from ``rng``, and ``tracking`` is how the demonstrator answers it: a recovery demonstration
+    (the recorded command is the demonstrator's, the perturbed one is recorded as executed).
+    """
     demonstrator = Demonstrator(rng, variant)
 
-    def planner(kitchen: Kitchen) -> tuple[np.ndarray, dict]:
+    def planner(kitchen: Kitchen) -> tuple[Any, dict]:
         actions, choices = demonstrator.plan(kitchen)
-        return actions, choices.to_dict()
+        description = choices.to_dict()
+        if joint_error <= 0.0 and not tracking.active:
+            return actions, description
+        seed = int(rng.integers(2**31))
+        offsets = smooth_joint_error(joint_error, len(actions), seed) if joint_error > 0.0 else None
+        description.update(joint_error=joint_error, joint_error_seed=seed, tracking=dataclasses.asdict(tracking))
+        return PlanFollower(kitchen, actions, tracking, offsets), description
 
     return planner
 

@@ -8,6 +8,8 @@ Layout of ``<name>.h5`` (``FORMAT_VERSION`` 1; see docs/dataset.md):
     /obs/force       float32 (T, 6)        wrist force (N) / torque (N m), 40 Hz mean of 4
     /obs/tactile     float32 (T, 4)        finger-pad touch points (N), 40 Hz mean of 4
     /action/command  float32 (T, 8)        the demonstrator's command at each step
+    /action/executed float32 (T, 8)        optional: the command sent, where a perturbation was
+                                           added to the demonstrator's (recovery demonstrations)
     /sim/qpos        float32 (T, nq)       simulator positions after each step (re-rendering)
     /sim/state_reset float64 (n,)          full MuJoCo state after reset (replay the stirring)
     /sim/state_motion float64 (n,)         full state after the gap (replay the motion part)
@@ -77,6 +79,9 @@ class Episode:
     state_reset: np.ndarray | None = None
     state_motion: np.ndarray | None = None
     command_motion: np.ndarray | None = None
+    # the commands sent, where they differ from the demonstrator's own (``command``): a recovery
+    # demonstration executes the demonstrator's correction plus a perturbation it must answer
+    executed: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -100,7 +105,10 @@ def write_episode(path: str | Path, episode: Episode) -> Path:
                            chunks=(1, *image.shape[1:]))
         for key in LOWDIM:
             obs.create_dataset(key, data=episode.obs[key].astype(np.float32))
-        f.create_group("action").create_dataset("command", data=episode.command.astype(np.float32))
+        action = f.create_group("action")
+        action.create_dataset("command", data=episode.command.astype(np.float32))
+        if episode.executed is not None:
+            action.create_dataset("executed", data=episode.executed.astype(np.float32))
         sim = f.create_group("sim")
         if episode.qpos is not None:
             sim.create_dataset("qpos", data=episode.qpos.astype(np.float32), compression="gzip", compression_opts=4)
@@ -118,6 +126,9 @@ def _validate(episode: Episode, where: str) -> None:
         raise DatasetError(f"{where}: field 'action/command': expected shape ({steps}, 8), got {episode.command.shape}")
     if not np.all(np.isfinite(episode.command)):
         raise DatasetError(f"{where}: field 'action/command': contains NaN or inf")
+    if episode.executed is not None and (episode.executed.shape != (steps, 8) or not np.all(np.isfinite(episode.executed))):
+        raise DatasetError(f"{where}: field 'action/executed': expected ({steps}, 8) finite numbers, got "
+                           f"shape {episode.executed.shape}")
     for key in MODALITIES:
         if key not in episode.obs:
             raise DatasetError(f"{where}: field 'obs/{key}': missing")
@@ -210,11 +221,13 @@ def _format_version(attrs: h5py.AttributeManager, where: str) -> None:
 
 
 def _layout(steps: int) -> dict[str, tuple[int | None, ...]]:
-    """Every dataset's expected shape (None: any positive size); ``sim/`` ones are optional."""
+    """Every dataset's expected shape (None: any positive size); ``sim/`` ones and
+    ``action/executed`` are optional."""
     return {
         "obs/image": (steps, None, None, 3),
         **{f"obs/{key}": (steps, size) for key, size in LOWDIM.items()},
         "action/command": (steps, 8),
+        "action/executed": (steps, 8),
         "sim/qpos": (steps, None),
         "sim/state_reset": (None,),
         "sim/state_motion": (None,),
@@ -264,7 +277,7 @@ def _read_open(f: h5py.File, where: str, images: bool) -> Episode:
     arrays: dict[str, np.ndarray | None] = {}
     for name, shape in _layout(meta.steps).items():
         node = _dataset_node(f, name, shape, where)
-        if node is None and not name.startswith("sim/"):
+        if node is None and not name.startswith("sim/") and name != "action/executed":
             raise DatasetError(f"{where}: field '{name}': missing")
         if node is None or (name == "obs/image" and not images):
             arrays[name] = None
@@ -280,7 +293,7 @@ def _read_open(f: h5py.File, where: str, images: bool) -> Episode:
     # without images, a placeholder of the right length (the real frames are never read)
     obs["image"] = arrays["obs/image"] if images else np.zeros((meta.steps, 1, 1, 3), np.uint8)
     return Episode(meta, obs, arrays["action/command"], arrays["sim/qpos"], arrays["sim/state_reset"],
-                   arrays["sim/state_motion"], arrays["sim/command_motion"])
+                   arrays["sim/state_motion"], arrays["sim/command_motion"], arrays["action/executed"])
 
 
 def read_episode(path: str | Path, *, images: bool = True) -> Episode:

@@ -3,14 +3,17 @@
 The motion part comes from a ``MotionPlanner``: any callable that, given the kitchen right after
 the gap (spatula gone, state observable through ground truth), returns the motion-part actions
 and a JSON-able description of its choices. The scripted demonstrator is one; a user's own
-teleoperation replay or policy can be another.
+teleoperation replay or policy can be another. Instead of the actions it may return a
+``MotionExecution``, which gives each step's command from the kitchen as it is then: what the
+demonstrator means to do (recorded as the episode's command) and what is sent (recorded as
+``executed`` where the two differ: a demonstration perturbed on purpose, and its recovery).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-from typing import Any, Callable
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -18,7 +21,19 @@ from ..world.judge import JudgeSettings, StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen
 from .episodes import MODALITIES, Episode, EpisodeMeta
 
-MotionPlanner = Callable[[Kitchen], tuple[np.ndarray, dict[str, Any]]]
+
+
+class MotionExecution(Protocol):
+    """A motion part commanded step by step from the live kitchen."""
+
+    def __len__(self) -> int: ...
+
+    def __call__(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """(the demonstrator's command, the command sent) for ``step``."""
+        ...
+
+
+MotionPlanner = Callable[[Kitchen], tuple["np.ndarray | MotionExecution", dict[str, Any]]]
 
 
 def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repetition: int = 0, preset: str = "",
@@ -29,25 +44,33 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
     state_reset = kitchen.full_state()
     rows: dict[str, list[np.ndarray]] = {key: [] for key in MODALITIES}
     commands: list[np.ndarray] = []
+    executed: list[np.ndarray] = []
     qpos: list[np.ndarray] = []
 
-    def keep(observation) -> None:
+    def keep(observation, demonstrated: np.ndarray | None = None) -> None:
         for key, value in observation.as_dict().items():
             rows[key].append(value)
-        commands.append(kitchen.command)
+        executed.append(kitchen.command)
+        commands.append(kitchen.command if demonstrated is None else kitchen.clip_action(demonstrated))
         qpos.append(kitchen.data.qpos.astype(np.float32))
 
     kitchen.stir(on_step=keep)
     kitchen.remove_spatula()
     state_motion = kitchen.full_state()
     command_motion = kitchen.command
-    actions, choices = planner(kitchen)
-    actions = np.asarray(actions, dtype=float)
-    if actions.shape != (config.motion_steps, 8):
-        raise ValueError(f"motion planner returned actions of shape {actions.shape}, expected ({config.motion_steps}, 8)")
+    motion, choices = planner(kitchen)
+    if isinstance(motion, np.ndarray) or not callable(motion):
+        actions = np.asarray(motion, dtype=float)
+        if actions.shape != (config.motion_steps, 8):
+            raise ValueError(f"motion planner returned actions of shape {actions.shape}, expected ({config.motion_steps}, 8)")
+        motion = _replay(actions)
+    if len(motion) != config.motion_steps:
+        raise ValueError(f"motion planner returned {len(motion)} steps, expected {config.motion_steps}")
     monitor = TrialMonitor(kitchen, judge)
-    for action in actions:
-        keep(kitchen.step(action))
+    for step in range(config.motion_steps):
+        demonstrated, sent = motion(step)
+        # a command sent as demonstrated is recorded as the kitchen took it (speed-limited)
+        keep(kitchen.step(sent), None if np.array_equal(demonstrated, sent) else demonstrated)
         monitor.observe()
     record = monitor.verdict()
     ingredient = kitchen.ingredient
@@ -60,5 +83,20 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
         demonstrator=choices, stages=record.to_dict(),
     )
     obs = {key: np.stack(value) for key, value in rows.items()}
-    episode = Episode(meta, obs, np.stack(commands), np.stack(qpos), state_reset, state_motion, command_motion)
+    command, sent = np.stack(commands), np.stack(executed)
+    episode = Episode(meta, obs, command, np.stack(qpos), state_reset, state_motion, command_motion,
+                      None if np.array_equal(command, sent) else sent)
     return episode, record
+
+
+def _replay(actions: np.ndarray) -> MotionExecution:
+    """A plan executed as it is: each step's command sent unchanged."""
+
+    class Replay:
+        def __len__(self) -> int:
+            return len(actions)
+
+        def __call__(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+            return actions[step], actions[step]
+
+    return Replay()

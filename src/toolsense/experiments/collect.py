@@ -10,6 +10,7 @@ half-written file never has the final name, so an interrupted run resumes where 
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -20,6 +21,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..atomic import atomic_path, finished_files
+from ..control.tracking import BLIND, TrackingSettings
 from ..data.episodes import DatasetError, episode_name, read_episode, write_episode
 from ..data.recording import MotionPlanner, record_episode
 from ..world import Kitchen, default_catalogue, world_preset
@@ -35,6 +37,14 @@ class CollectSettings:
     base_seed: int = 0
     ingredients: tuple[str, ...] = ()  # empty: the catalogue's trained ingredients
     amounts: tuple[float, ...] = ()  # empty: each ingredient's own amounts
+    # Recovery demonstrations (DART): every command the demonstrator sends is perturbed by a smooth
+    # joint error of this size (rad; 0: none), and it corrects what it sees of it with ``tracking``.
+    joint_error: float = 0.0
+    tracking: TrackingSettings = BLIND
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.joint_error) and 0.0 <= self.joint_error <= 0.1):
+            raise ValueError(f"joint_error: must be within [0, 0.1] rad, got {self.joint_error!r}")
 
 COLLECT_PRESETS = {
     "tiny": CollectSettings(world_preset="tiny", repetitions=1, ingredients=("rice", "bread"), amounts=()),
@@ -79,10 +89,11 @@ def plan_specs(settings: CollectSettings, ingredients_file: str | None = None) -
     return specs
 
 
-def default_planner_factory(kitchen: Kitchen, rng: np.random.Generator) -> MotionPlanner:
+def default_planner_factory(kitchen: Kitchen, rng: np.random.Generator, joint_error: float = 0.0,
+                            tracking: TrackingSettings = BLIND) -> MotionPlanner:
     from ..control.demonstrator import demonstrator_planner
 
-    return demonstrator_planner(rng)
+    return demonstrator_planner(rng, joint_error=joint_error, tracking=tracking)
 
 
 PlannerFactory = Callable[[Kitchen, np.random.Generator], MotionPlanner]
@@ -147,9 +158,19 @@ class CollectReport:
 
 
 def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ingredients_file: str | None = None,
-            planner_factory: PlannerFactory = default_planner_factory,
+            planner_factory: PlannerFactory | None = None,
             progress: Callable[[str], None] | None = None) -> CollectReport:
-    """Record every planned episode into ``out`` (resumable); returns what was kept and retried."""
+    """Record every planned episode into ``out`` (resumable); returns what was kept and retried.
+
+    ``planner_factory`` (default: the scripted demonstrator, perturbed as ``settings`` say) makes
+    each trial's ``MotionPlanner`` from the kitchen and the trial's generator.
+    """
+    if planner_factory is None:
+        planner_factory = functools.partial(default_planner_factory, joint_error=settings.joint_error,
+                                            tracking=settings.tracking)
+    elif settings.joint_error > 0 or settings.tracking.active:
+        raise ValueError("joint_error and tracking perturb the scripted demonstrator; a planner factory of "
+                         "one's own perturbs its own motions")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     specs = plan_specs(settings, ingredients_file)

@@ -24,7 +24,9 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
     ``motor_space`` (``ModelConfig.motor_space``): the 6 arm values as joint angles or as the grip
     pose they put the hand in (`toolsense.control.motor_space`). Each sequence's ``focus`` marks
     the motion steps where the tool the episode's demonstrator took works in the pot
-    (`work_in_pot`); episodes that do not name their tool get none.
+    (`work_in_pot`); episodes that do not name their tool get none. A recovery demonstration's
+    perturbed commands (``Episode.executed``) become the sequence's ``motor_input`` when the motor
+    values are the commands.
     """
     if motor_source not in MOTOR_SOURCES:
         raise ValueError(f"motor_source: expected one of {', '.join(MOTOR_SOURCES)}, got {motor_source!r}")
@@ -45,6 +47,8 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
         tool = episode.meta.demonstrator.get("tool")
         focus = work_in_pot(ik, episode.command, tool, episode.meta.stir_steps) if tool in TOOLS else None
         motor = episode.command[:, :7] if motor_source == "command" else obs["joints"]
+        # a recovery demonstration: the network is fed the perturbed commands sent, asked for the corrections
+        fed = episode.executed[:, :7] if motor_source == "command" and episode.executed is not None else None
         sequences.append(SequenceArrays(
             image=image,
             joints=motor_values(ik, motor, motor_space).astype(np.float32),
@@ -52,6 +56,7 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
             force=obs["force"].astype(np.float32), tactile=obs["tactile"].astype(np.float32),
             ingredient=episode.meta.ingredient, amount=float(episode.meta.amount), name=path.stem,
             focus=focus,
+            motor_input=None if fed is None else motor_values(ik, fed, motor_space).astype(np.float32),
         ))
     lengths = {s.length for s in sequences}
     if len(lengths) > 1:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 from dataclasses import dataclass
 
@@ -26,7 +27,10 @@ class SequenceArrays:
     optional, marks the steps where the task needs the motion most precisely (in the
     kitchen: the demonstration's tool at work in the pot); ``TrainConfig.mtrnn_focus_weight``
     weighs their errors. It is a training weight derived from the data, not data: the model's
-    data fingerprint leaves it out.
+    data fingerprint leaves it out. ``motor_input`` (T, 7), optional, holds the motor values the
+    robot was actually sent where they differ from ``joints`` (a recovery demonstration's
+    perturbed commands, ``joints`` then being the demonstrator's corrections): the network is fed
+    these and asked for ``joints``.
     """
 
     image: np.ndarray
@@ -38,6 +42,7 @@ class SequenceArrays:
     amount: float
     name: str = ""
     focus: np.ndarray | None = None
+    motor_input: np.ndarray | None = None
 
     @property
     def length(self) -> int:
@@ -47,6 +52,10 @@ class SequenceArrays:
         """The non-image modalities by IO block name."""
         return {"motor": self.joints, "grip": self.grip, "force": self.force,
                 "tactile": self.tactile}
+
+    def fed(self) -> "SequenceArrays":
+        """The sequence as the network is fed it in training: ``motor_input`` as its motor values."""
+        return self if self.motor_input is None else dataclasses.replace(self, joints=self.motor_input, motor_input=None)
 
     def validate(self, cae: CAEConfig, where: str = "sequence") -> None:
         """Refuse wrong shapes, dtypes or non-finite values with a message naming the array."""
@@ -58,8 +67,10 @@ class SequenceArrays:
             raise SequenceFormatError(f"{where}.image: expected uint8 {image_shape}, got "
                                       f"{self.image.dtype} {self.image.shape}")
         for name, size in (("joints", MOTOR_SIZE), ("grip", GRIP_SIZE), ("force", FORCE_SIZE),
-                           ("tactile", TACTILE_SIZE)):
+                           ("tactile", TACTILE_SIZE), ("motor_input", MOTOR_SIZE)):
             values = getattr(self, name)
+            if values is None and name == "motor_input":
+                continue
             if not np.issubdtype(values.dtype, np.floating) or values.shape != (length, size):
                 raise SequenceFormatError(f"{where}.{name}: expected float ({length}, {size}), "
                                           f"got {values.dtype} {values.shape}")

@@ -102,9 +102,13 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
     targets = torch.as_tensor(np.stack([io_matrix(config.model, normalizer, sequence, feats)
                                         for sequence, feats in zip(sequences, features)]),
                               device=device)
+    fed = None  # the inputs, where some sequence was fed other values than it is asked for
+    if any(sequence.motor_input is not None for sequence in sequences):
+        fed = torch.as_tensor(np.stack([io_matrix(config.model, normalizer, sequence.fed(), feats)
+                                        for sequence, feats in zip(sequences, features)]), device=device)
     mtrnn, slow_table, mtrnn_curve = _train_mtrnn(targets, focus_step_weights(sequences, config.train),
                                                   config, device, state_dir / "mtrnn.safetensors",
-                                                  fingerprint, report, start_from, continued_from)
+                                                  fingerprint, report, start_from, continued_from, fed)
     model = TrainedModel(
         config=config, cae=cae, mtrnn=mtrnn, normalizer=normalizer,
         latent_codes=latent_codes_for(sequences, slow_table), data_fingerprint=fingerprint,
@@ -143,6 +147,9 @@ def data_fingerprint(sequences: Sequence[SequenceArrays]) -> str:
         for array in (sequence.image, sequence.joints, sequence.grip, sequence.force,
                       sequence.tactile):
             digest.update(np.ascontiguousarray(array).data)
+        if sequence.motor_input is not None:
+            digest.update(b"motor_input")
+            digest.update(np.ascontiguousarray(sequence.motor_input).data)
     return digest.hexdigest()
 
 
@@ -335,15 +342,15 @@ def input_noise_scale(config: ModelConfig, train: TrainConfig) -> Tensor:
     return scale
 
 
-def noisy_inputs(targets: Tensor, noise_scale: Tensor, seed: int) -> Tensor | None:
-    """The IO data fed to the network in one epoch: ``targets`` plus Gaussian noise of
-    ``noise_scale`` (io,) per dimension, drawn from ``seed`` alone (so a resumed run matches);
-    None when there is no noise (the inputs are the targets themselves)."""
+def noisy_inputs(clean: Tensor, noise_scale: Tensor, seed: int) -> Tensor | None:
+    """The IO data fed to the network in one epoch: ``clean`` (the targets, or what a recovery
+    demonstration was fed) plus Gaussian noise of ``noise_scale`` (io,) per dimension, drawn from
+    ``seed`` alone (so a resumed run matches); None when there is no noise (``clean`` is fed)."""
     if not bool((noise_scale > 0).any()):
         return None
     generator = torch.Generator().manual_seed(seed)
-    noise = torch.randn(targets.shape, generator=generator, dtype=targets.dtype)
-    return targets + noise.to(targets.device) * noise_scale.to(dtype=targets.dtype)
+    noise = torch.randn(clean.shape, generator=generator, dtype=clean.dtype)
+    return clean + noise.to(clean.device) * noise_scale.to(dtype=clean.dtype)
 
 
 def focus_step_weights(sequences: Sequence[SequenceArrays], train: TrainConfig) -> Tensor | None:
@@ -362,8 +369,12 @@ def focus_step_weights(sequences: Sequence[SequenceArrays], train: TrainConfig) 
 def _train_mtrnn(targets: Tensor, step_weights: Tensor | None, config: RunConfig, device: torch.device,
                  state_path: Path, fingerprint: str, report: ProgressCallback,
                  start_from: TrainedModel | None = None,
-                 continued_from: ContinuedFrom | None = None) -> tuple[MTRNN, Tensor, _Curve]:
-    """Eq. 5 over all whole sequences at once, one update of weights and Cs(0) per epoch."""
+                 continued_from: ContinuedFrom | None = None,
+                 fed: Tensor | None = None) -> tuple[MTRNN, Tensor, _Curve]:
+    """Eq. 5 over all whole sequences at once, one update of weights and Cs(0) per epoch.
+
+    ``fed`` (B, L, io): what the network is fed where it is not ``targets`` (recovery demonstrations).
+    """
     train, mtrnn_config = config.train, config.model.mtrnn
     mtrnn = MTRNN(config.model.io_size, mtrnn_config,
                   generator=torch.Generator().manual_seed(_seed(config, 2)), device=device)
@@ -393,7 +404,10 @@ def _train_mtrnn(targets: Tensor, step_weights: Tensor | None, config: RunConfig
         for group in optimizer.param_groups:  # a function of the epoch alone, so a resumed run matches
             group["lr"] = annealed_learning_rate(train, epoch)
         optimizer.zero_grad(set_to_none=True)
-        inputs = noisy_inputs(targets, noise_scale, _seed(config, 3, epoch))
+        clean = targets if fed is None else fed
+        inputs = noisy_inputs(clean, noise_scale, _seed(config, 3, epoch))
+        if inputs is None and fed is not None:
+            inputs = fed
         loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train, io_weights,
                                      step_weights, inputs).sum()
         loss.backward()

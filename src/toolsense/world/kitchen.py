@@ -200,11 +200,13 @@ class Kitchen:
         mujoco.mj_forward(self.model, self.data)
 
     @contextmanager
-    def lookahead(self, actions: np.ndarray) -> Iterator["Kitchen"]:
+    def lookahead(self, actions: np.ndarray,
+                  on_step: Callable[["Kitchen"], None] | None = None) -> Iterator["Kitchen"]:
         """Inside the block, the kitchen as it will be after ``actions``; afterwards, as it was.
 
         For a planner that must aim at where things will lie when it gets there (a block still
-        rolling after the stirring), as a person watching the pot would. Nothing is rendered or
+        rolling after the stirring), or know where its plan will put the arm, as a person watching
+        the pot would; ``on_step`` sees the kitchen after each action. Nothing is rendered or
         sensed; the simulation after the block is exactly the one without it (same state, same
         command, same counters).
         """
@@ -214,6 +216,8 @@ class Kitchen:
         try:
             for action in np.asarray(actions, dtype=float):
                 self._move_to(action)
+                if on_step is not None:
+                    on_step(self)
             yield self
         finally:
             self.restore(state, command)
