@@ -20,6 +20,9 @@ a smooth error of about that size (RMS) to each arm joint of the executed plan, 
 (``benchmarks/rollout_precision.py`` measures a model's): how precise a policy must be.
 ``--tracking '{"integral": 1}'`` lets the demonstrator correct the deviation it measures in the
 arm's angles (``toolsense.control.tracking``): how much of that error re-planning takes back.
+``--random-ingredients N --seed S`` runs N ingredients nobody wrote down instead, drawn within
+the catalogue's ranges per kind (thin slices and soft grippy blocks among them) at their declared
+600 ml or 1 block: whether the demonstrator's rules follow from the physics.
 ``--layout``, ``--scoop``, ``--slide`` and ``--world`` override the kitchen's layout, the ladle's
 scoop, the turner's slide and the world's settings over the preset (JSON, as in
 ``ladle_scoop.py``): what the kitchen's proportions, the robot and the demonstrator's habits do
@@ -41,6 +44,7 @@ import numpy as np  # noqa: E402
 
 import toolsense  # noqa: E402,F401
 from toolsense.world import Kitchen, default_catalogue  # noqa: E402
+from toolsense.world.ingredients import random_ingredients  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
 from toolsense.control.demonstrator import expected_load_g  # noqa: E402
 from toolsense.control.tracking import BLIND, TrackingSettings, smooth_joint_error  # noqa: E402
@@ -72,8 +76,9 @@ def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
 
 
 def _job(args: tuple) -> list[dict]:
-    name, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text, tracking = args
-    kitchen = Kitchen(default_catalogue()[name], amount, world_from(preset, world_text).replace(render=False),
+    ingredient, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text, tracking = args
+    name = ingredient.name
+    kitchen = Kitchen(ingredient, amount, world_from(preset, world_text).replace(render=False),
                       layout_from(layout_text))
     scoop, slide = scoop_settings(scoop_text), slide_settings(slide_text)
     load = expected_load_g(kitchen)
@@ -85,7 +90,7 @@ def _job(args: tuple) -> list[dict]:
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
-            out.append({"ingredient": name, "amount": amount, "variant": variant, "seed": seed, "load_g": load, **row})
+            out.append({"ingredient": name, "kind": ingredient.kind.value, "amount": amount, "variant": variant, "seed": seed, "load_g": load, **row})
     kitchen.close()
     return out
 
@@ -103,6 +108,10 @@ def main() -> None:
     parser.add_argument("--tracking", default="{}", help="TrackingSettings fields as JSON: how the demonstrator "
                         "corrects the arm's deviation from its plan ('{\"integral\": 1}': drift rejected; "
                         "default: blind)")
+    parser.add_argument("--random-ingredients", type=int, default=0, help="N ingredients drawn within the "
+                        "catalogue's ranges (toolsense.world.ingredients.random_ingredients), at 600 ml or 1 block, "
+                        "instead of the catalogue's (besides --ingredients when given)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the --random-ingredients draw")
     parser.add_argument("--layout", default="{}", help="KitchenLayout fields as JSON (e.g. pot_radius)")
     parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt, entry_tip in degrees)")
     parser.add_argument("--slide", default="{}", help="SlideSettings fields as JSON (yaw_range_deg)")
@@ -117,6 +126,10 @@ def main() -> None:
     tracking = TrackingSettings(**json.loads(args.tracking))
     catalogue = default_catalogue()
     names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
+    if args.random_ingredients:
+        drawn = random_ingredients(catalogue, args.random_ingredients, args.seed)
+        catalogue = catalogue.merged(drawn)
+        names = ([n for n in args.ingredients.split(",") if n] if args.ingredients else []) + drawn.names()
     variants = [v for v in args.variants.split(",") if v]
     jobs = []
     for name in names:
@@ -127,7 +140,7 @@ def main() -> None:
         else:
             amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
-            jobs.append((name, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
+            jobs.append((ingredient, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
                          args.layout, args.scoop, args.slide, args.world, tracking))
     start = time.perf_counter()
     rows: list[dict] = []
@@ -152,6 +165,9 @@ def main() -> None:
         declared = [r for r in sel if r["amount"] in catalogue[r["ingredient"]].amounts]
         print(f"{v}: {sum(r['success'] for r in sel)}/{len(sel)} succeed; at the amounts the catalogue declares "
               f"(those the experiments use): {sum(r['success'] for r in declared)}/{len(declared)}")
+        kinds = sorted({r["kind"] for r in sel})
+        print("  per kind: " + ", ".join(f"{k} {sum(r['success'] for r in sel if r['kind'] == k)}/"
+                                          f"{sum(1 for r in sel if r['kind'] == k)}" for k in kinds))
     if "weak_grip" in variants:
         print(heavy_load_line(rows, "weak_grip", args.heavy_g))
 

@@ -33,3 +33,16 @@ def test_ingredients_lists_the_catalogue():
     result = CliRunner().invoke(app, ["ingredients"])
     assert result.exit_code == 0
     assert "rice" in result.output and "turner" in result.output
+
+
+def test_a_liquid_too_shallow_to_serve_is_warned_about_in_one_line(tmp_path):
+    from toolsense.world import default_catalogue
+    from toolsense.world.ingredients import serving_warning
+
+    milk = default_catalogue()["milk"]
+    assert serving_warning(milk, 600) is None and "600 ml" in serving_warning(milk, 300)
+    result = CliRunner().invoke(app, ["stir", "--ingredient", "milk", "--amount", "300", "--preset", "tiny",
+                                      "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    warnings = [line for line in result.output.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "milk" in warnings[0] and "50 ml" in warnings[0]

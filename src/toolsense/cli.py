@@ -40,6 +40,15 @@ def ingredients(ingredients_file: Optional[Path] = typer.Option(None, "--ingredi
                    f"amounts [{amounts}] {ingredient.kind.amount_unit}")
 
 
+def _warn_unservable(ingredient, amount: float) -> None:
+    """A one-line warning for an amount no tool can serve from this pot (the trial still runs)."""
+    from .world.ingredients import serving_warning
+
+    warning = serving_warning(ingredient, amount)
+    if warning is not None:
+        typer.echo(warning, err=True)
+
+
 @app.command()
 def stir(
     ingredient: str = typer.Option("rice", help="catalogue name"),
@@ -61,6 +70,7 @@ def stir(
     except (IngredientError, WorldConfigError) as error:
         _fail(str(error))
     amount = chosen.amounts[-1] if amount is None else amount
+    _warn_unservable(chosen, amount)
     kitchen = Kitchen(chosen, amount, config)
     try:
         record = record_stirring(kitchen, seed)
@@ -260,6 +270,7 @@ def run(
     try:
         trained = load_model(model)
         chosen = default_catalogue(ingredients_file)[ingredient]
+        _warn_unservable(chosen, chosen.amounts[-1] if amount is None else amount)
         kitchen = Kitchen(chosen, chosen.amounts[-1] if amount is None else amount, world_preset(preset))
         loop = ClosedLoop(trained, LoopSettings(search=SearchSettings(mode=search, sensor_balance=sensor_balance),
                                                 generation_feedback_rate=feedback_rate))

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from toolsense.world.ingredients import IngredientError, Kind, default_catalogue, load_catalogue, parse_catalogue
+from toolsense.world.ingredients import (IngredientError, Kind, default_catalogue, load_catalogue, parse_catalogue,
+                                         random_ingredients)
 
 GOOD = '''
 [[ingredient]]
@@ -83,3 +84,30 @@ def test_duplicate_names_and_unknown_lookups():
         parse_catalogue(GOOD + GOOD, "dup.toml")
     with pytest.raises(IngredientError, match="unknown ingredient 'caviar'"):
         parse_catalogue(GOOD, "x.toml")["caviar"]
+
+
+def test_random_ingredients_stay_within_the_catalogues_ranges_and_repeat_with_their_seed():
+    catalogue = default_catalogue()
+    drawn = random_ingredients(catalogue, 60, seed=5)
+    assert len(drawn) == 60 and drawn.names() == random_ingredients(catalogue, 60, seed=5).names()
+    assert list(drawn) == list(random_ingredients(catalogue, 60, seed=5))
+    assert list(drawn) != list(random_ingredients(catalogue, 60, seed=6))
+    assert {ingredient.kind for ingredient in drawn} == set(Kind)
+    for ingredient in drawn:
+        known = [entry for entry in catalogue if entry.kind is ingredient.kind]
+
+        def within(value) -> bool:
+            values = [value(entry) for entry in known]
+            return min(values) - 1e-4 <= value(ingredient) <= max(values) + 1e-4
+
+        assert within(lambda e: e.friction) and within(lambda e: e.stiffness)
+        assert not ingredient.trained and ingredient.best_tool == ingredient.kind.best_tool
+        if ingredient.kind is Kind.BLOCK:
+            assert all(within(lambda e, axis=axis: e.block_size[axis]) for axis in range(3))
+            assert within(lambda e: e.block_mass) and ingredient.amounts == (1.0,)
+            assert ingredient.shape in {entry.shape for entry in known}
+        else:
+            assert within(lambda e: e.bulk_density) and within(lambda e: e.particle_radius)
+            assert ingredient.amounts == (600.0,)
+    thinnest = min(i.block_size[2] for i in drawn if i.kind is Kind.BLOCK)
+    assert thinnest < 0.015  # thin slices come up

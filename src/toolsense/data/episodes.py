@@ -87,6 +87,11 @@ class Episode:
     def steps(self) -> int:
         return int(self.command.shape[0])
 
+    @property
+    def sent(self) -> np.ndarray:
+        """(T, 8) the commands the robot executed (what a replay steps with)."""
+        return self.command if self.executed is None else self.executed
+
 
 def episode_name(ingredient: str, amount: float, repetition: int) -> str:
     return f"{ingredient.replace(' ', '_')}_{amount:g}_rep{repetition}"

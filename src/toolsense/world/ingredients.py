@@ -20,6 +20,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from ..messages import finite_number, shown
 
 
@@ -240,6 +242,69 @@ def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingre
         block_size=vector("block_size", 0.01, 0.14),
         shape=shape, trained=trained, amounts=tuple(amounts), description=description,
     )
+
+
+# Liquids are served at 600 ml, as in the paper. A liquid levels, so a cup fills only below the
+# surface: over this pot's bottom 300 ml stands 13.2 mm deep and a ladle's cup holds at most 24.2 ml
+# below that, 600 ml 65.8 ml (``benchmarks/film_capacity.py``, from the kitchen's geometry).
+LIQUID_SERVED_ML = 600.0
+
+
+def serving_warning(ingredient: Ingredient, amount: float) -> str | None:
+    """One line to tell a user an amount no ladle can serve from this pot, else None."""
+    if ingredient.kind is Kind.LIQUID and amount < LIQUID_SERVED_ML:
+        return (f"warning: {amount:g} ml of a liquid ({ingredient.name}) stands too shallow in this pot for a "
+                f"ladle to bring up more than 50 ml (at 300 ml at most 24 ml: benchmarks/film_capacity.py); "
+                f"liquids are served at {LIQUID_SERVED_ML:g} ml")
+    return None
+
+
+def random_ingredients(catalogue: Catalogue, count: int, seed: int) -> Catalogue:
+    """``count`` ingredients nobody wrote down, drawn within ``catalogue``'s own ranges.
+
+    The kind is drawn uniformly among the kinds the catalogue has; every property uniformly
+    between that kind's smallest and largest value in the catalogue (each block extent on its
+    own, so thin slices and thick chunks both come up; friction and stiffness apart, so soft
+    grippy blocks do too); the shape and contact model among those the kind uses there; the
+    colour anywhere. Each is used, as the paper's untrained ingredients are, at 600 ml or 1 block.
+    A demonstrator tuned to the catalogue's entries shows here whether its rules follow from the
+    physics. Deterministic given ``seed``.
+    """
+    if count < 0:
+        raise ValueError(f"count: expected 0 or more, got {count}")
+    rng = np.random.default_rng(seed)
+    by_kind: dict[Kind, list[Ingredient]] = {}
+    for ingredient in catalogue:
+        by_kind.setdefault(ingredient.kind, []).append(ingredient)
+    kinds = [kind for kind in Kind if kind in by_kind]
+    if not kinds:
+        raise IngredientError("random ingredients: the catalogue is empty")
+
+    def between(entries: list[Ingredient], value) -> float:
+        values = [float(value(entry)) for entry in entries]
+        return round(float(rng.uniform(min(values), max(values))), 4)
+
+    drawn: dict[str, Ingredient] = {}
+    for index in range(count):
+        kind = kinds[int(rng.integers(len(kinds)))]
+        entries = by_kind[kind]
+        common = dict(kind=kind, color=tuple(round(float(c), 3) for c in rng.uniform(0.0, 1.0, 3)),
+                      friction=between(entries, lambda e: e.friction),
+                      stiffness=between(entries, lambda e: e.stiffness),
+                      condim=int(rng.choice(sorted({e.condim for e in entries}))), trained=False)
+        name = f"random {kind.value} {seed}-{index}"
+        if kind.is_particles:
+            ingredient = Ingredient(name=name, bulk_density=between(entries, lambda e: e.bulk_density),
+                                    particle_radius=between(entries, lambda e: e.particle_radius),
+                                    amounts=(600.0,), description="drawn within the catalogue's ranges",
+                                    **common)
+        else:
+            size = tuple(between(entries, lambda e, axis=axis: e.block_size[axis]) for axis in range(3))
+            ingredient = Ingredient(name=name, block_mass=between(entries, lambda e: e.block_mass),
+                                    block_size=size, shape=str(rng.choice(sorted({e.shape for e in entries}))),
+                                    amounts=(1.0,), description="drawn within the catalogue's ranges", **common)
+        drawn[name] = ingredient
+    return Catalogue(drawn)
 
 
 def parse_catalogue(text: str, where: str) -> Catalogue:
