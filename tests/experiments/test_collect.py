@@ -10,6 +10,7 @@ import dataclasses
 import json
 
 import numpy as np
+import pytest
 
 import toolsense  # noqa: F401
 from toolsense.data.episodes import write_episode
@@ -98,3 +99,15 @@ def test_unstable_trials_are_retried_and_counted_apart(tmp_path):
     manifest = json.loads((tmp_path / "collect.json").read_text())
     assert all(e["invalid"] == 2 for e in manifest["episodes"])
     assert all("unstable" in failure for e in manifest["episodes"] for failure in e["failures"])
+
+
+def test_a_folder_collected_with_another_perturbation_is_not_resumed_into(tmp_path):
+    from toolsense.control.tracking import RECOVERY
+    from toolsense.data.episodes import DatasetError
+
+    collect(tmp_path, SETTINGS, workers=1, planner_factory=still_planner_factory)
+    perturbed = dataclasses.replace(SETTINGS, joint_error=0.01, tracking=RECOVERY)
+    with pytest.raises(DatasetError, match=r"collect\.json: field 'settings\.joint_error'"):
+        collect(tmp_path, perturbed, workers=1)
+    more = dataclasses.replace(SETTINGS, repetitions=3)  # more of the same is fine
+    assert collect(tmp_path, more, workers=1, planner_factory=still_planner_factory).kept == 0

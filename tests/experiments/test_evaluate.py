@@ -74,7 +74,10 @@ def test_unstable_physics_is_retried_and_counted_apart(model_dir, tmp_path, monk
     retried = json.loads((tmp_path / "mean" / "rice_300_seed5.json").read_text())
     assert retried["status"] == "valid" and retried["seed"] == 1005 and retried["requested_seed"] == 5
     summary = evaluation.summarise(tmp_path, specs, ("mean",))["conditions"]["mean"]
-    assert (summary["valid"], summary["invalid"]) == (1, 1)
+    assert (summary["valid"], summary["invalid"], summary["reseeded"]) == (1, 1, 1)
+    from toolsense.experiments.report import _tolerance_lines
+
+    assert "1 valid trials re-seeded for unstable physics" in "\n".join(_tolerance_lines({"conditions": {"mean": summary}}))
 
 
 def test_wilson_interval_matches_the_textbook_values():

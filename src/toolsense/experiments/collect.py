@@ -173,6 +173,7 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
                          "one's own perturbs its own motions")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    _check_resumable(out, settings)
     specs = plan_specs(settings, ingredients_file)
     report = CollectReport()
     todo: dict[int, list[EpisodeSpec]] = {}
@@ -201,6 +202,27 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
                         progress(result["name"])
     _write_manifest(out, settings, specs, report)
     return report
+
+
+# What makes an episode the one a folder means: a resumed or extended collection must match them
+# (repetitions, attempts, ingredients and amounts may grow; the worlds and the perturbation may not).
+_RESUME_FIELDS = ("world_preset", "base_seed", "joint_error", "tracking")
+
+
+def _check_resumable(out: Path, settings: CollectSettings) -> None:
+    """Refuse to add episodes to a folder collected with other worlds, seeds or perturbation."""
+    manifest_path = out / "collect.json"
+    if not manifest_path.exists():
+        return
+    try:
+        recorded = json.loads(manifest_path.read_text()).get("settings", {})
+    except (OSError, ValueError, AttributeError):
+        return  # an unreadable manifest is rewritten at the end; the episodes themselves are validated
+    wanted = asdict(settings)
+    for name in _RESUME_FIELDS:
+        if name in recorded and json.loads(json.dumps(wanted[name])) != recorded[name]:
+            raise DatasetError(f"{manifest_path}: field 'settings.{name}': this folder was collected with "
+                               f"{recorded[name]!r}, not {wanted[name]!r}; collect into another folder")
 
 
 def _write_manifest(out: Path, settings: CollectSettings, specs: list[EpisodeSpec], report: CollectReport) -> None:

@@ -221,10 +221,18 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                 taken_for = entry.setdefault("nearest_training", {})
                 pair = f"{nearest['ingredient']} {nearest['amount']:g}"
                 taken_for[pair] = taken_for.get(pair, 0) + 1
+        served = [d for d in valid if d["stages"]["success"]]
         summary["conditions"][condition] = {
             "planned": len(specs), "recorded": len(documents), "valid": len(valid),
             "invalid": len(documents) - len(valid), "stages": stages, "per_ingredient": per_ingredient,
             "seeds": sorted({d["requested_seed"] for d in documents}),
+            # valid trials that needed another seed because the physics went unstable first
+            "reseeded": sum(bool(d.get("invalid_attempts")) for d in valid),
+            # what the judge's tolerances let through: a served trial that spilled a little, and a
+            # two-block trial that served one block (the rule: at least one served, none spilled)
+            "served_with_spill": sum(d["stages"].get("spilled_amount", 0.0) > 0 for d in served),
+            "two_blocks_served_one": sum(d["stages"].get("unit") == "blocks" and d["stages"].get("amount") == 2
+                                         and d["stages"].get("bowl_amount", 0.0) < 2 for d in served),
         }
     return summary
 

@@ -59,6 +59,20 @@ def _stage_table(summary: dict[str, Any]) -> list[str]:
                                      for condition, result in summary["conditions"].items()])
 
 
+def _tolerance_lines(summary: dict[str, Any]) -> list[str]:
+    """Per condition: trials re-seeded for unstable physics, and the served trials the judge's
+    tolerances decided (a little spilled; one of two blocks served)."""
+    lines = []
+    for condition, result in summary["conditions"].items():
+        if "reseeded" not in result:  # a summary written before these were counted
+            continue
+        served = result["stages"]["success"]["successes"]
+        lines.append(f"- {CONDITION_NAMES.get(condition, condition)}: {result['reseeded']} valid trials re-seeded "
+                     f"for unstable physics; of {served} served, {result['served_with_spill']} spilled within the "
+                     f"tolerance and {result['two_blocks_served_one']} served one of two blocks.")
+    return lines + [""] if lines else []
+
+
 def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
     result = summary["conditions"].get(condition)
     if not result:
@@ -158,6 +172,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines += _stage_table(summary)
         seeds = sorted({seed for result in summary["conditions"].values() for seed in result["seeds"]})
         lines += ["", f"Seeds: {', '.join(str(s) for s in seeds)}.", ""]
+        lines += _tolerance_lines(summary)
         lines += _per_ingredient(summary, next(iter(summary["conditions"])))
     if summaries:
         lines += ["", "![stage success](stages.png)"]
