@@ -10,13 +10,36 @@ from pathlib import Path
 from typing import Callable, Iterator, Optional
 
 import typer
+from typer.core import TyperGroup
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Active perception for tool use.")
+from .errors import ToolsenseError
 
 
 def _fail(message: str) -> None:
     typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
     raise typer.Exit(code=2)
+
+
+class _OneLineErrors(TyperGroup):
+    """Every command's project errors (``ToolsenseError``) and unwritable or missing files become
+    one line and exit code 2; anything else is a bug and keeps its traceback."""
+
+    def invoke(self, ctx):
+        from .world.kitchen import WorldUnstableError
+
+        try:
+            return super().invoke(ctx)
+        except WorldUnstableError as error:
+            _fail(f"unstable simulation (trial invalid): {error}")
+        except ToolsenseError as error:
+            _fail(str(error))
+        except OSError as error:
+            where = error.filename if error.filename is not None else "file"
+            _fail(f"{where}: {error.strerror or error}")
+
+
+app = typer.Typer(cls=_OneLineErrors, add_completion=False, no_args_is_help=True,
+                  help="Active perception for tool use.")
 
 
 @app.callback()
@@ -27,17 +50,27 @@ def _root() -> None:
 @app.command()
 def ingredients(ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)")) -> None:
     """List the ingredient catalogue (plus a user file) with the right tool for each."""
-    from .world.ingredients import IngredientError, default_catalogue
+    from .world.ingredients import default_catalogue
 
-    try:
-        catalogue = default_catalogue(ingredients_file)
-    except IngredientError as error:
-        _fail(str(error))
+    catalogue = default_catalogue(ingredients_file)
     for ingredient in catalogue:
         amounts = ", ".join(f"{a:g}" for a in ingredient.amounts)
         trained = "trained" if ingredient.trained else "untrained"
         typer.echo(f"{ingredient.name:14s} {ingredient.kind.value:8s} {trained:9s} {ingredient.best_tool:6s} "
                    f"amounts [{amounts}] {ingredient.kind.amount_unit}")
+
+
+def _output_folder(folder: Path) -> Path:
+    """``folder``, created and known to be writable before any long work is done in its name."""
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        _fail(f"{folder}: cannot write there ({error.strerror or error})")
+    return folder
 
 
 def _warn_unservable(ingredient, amount: float) -> None:
@@ -53,7 +86,7 @@ def _warn_unservable(ingredient, amount: float) -> None:
 def stir(
     ingredient: str = typer.Option("rice", help="catalogue name"),
     amount: Optional[float] = typer.Option(None, help="ml (particles) or blocks; default: the largest listed"),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0, help="trial seed"),
     preset: str = typer.Option("quick", help="world preset: tiny | smoke | quick | paper"),
     out: Path = typer.Option(Path("runs/stir"), help="output folder"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
@@ -61,21 +94,19 @@ def stir(
     """Run one stirring part (active perception) and write its camera video and sensor plot."""
     from .data.media import plot_sensors, write_video
     from .data.stirring import record_stirring
-    from .world import IngredientError, Kitchen, WorldConfigError, WorldUnstableError, default_catalogue, world_preset
+    from .world import Kitchen, default_catalogue, world_preset
+    from .world.ingredients import check_amount
 
-    try:
-        catalogue = default_catalogue(ingredients_file)
-        chosen = catalogue[ingredient]
-        config = world_preset(preset)
-    except (IngredientError, WorldConfigError) as error:
-        _fail(str(error))
+    catalogue = default_catalogue(ingredients_file)
+    chosen = catalogue[ingredient]
     amount = chosen.amounts[-1] if amount is None else amount
+    check_amount(chosen, amount)
+    config = world_preset(preset)
+    _output_folder(out)
     _warn_unservable(chosen, amount)
     kitchen = Kitchen(chosen, amount, config)
     try:
         record = record_stirring(kitchen, seed)
-    except WorldUnstableError as error:
-        _fail(f"unstable simulation: {error}")
     finally:
         kitchen.close()
     stem = f"{chosen.name.replace(' ', '_')}_{amount:g}_seed{seed}"
@@ -102,11 +133,11 @@ app.add_typer(dataset_app, name="dataset")
 def collect(
     out: Path = typer.Option(..., help="dataset folder (created; a rerun resumes it)"),
     preset: str = typer.Option("quick", help="tiny | smoke | quick | paper"),
-    workers: int = typer.Option(2, min=1, help="worker processes"),
+    workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
-    seed: int = typer.Option(0, help="base seed of every trial"),
-    max_attempts: Optional[int] = typer.Option(None, min=1, help="trials per episode before giving up (default: the preset's)"),
-    repetitions: Optional[int] = typer.Option(None, min=1, help="episodes per ingredient and amount (default: the "
+    seed: int = typer.Option(0, min=0, help="base seed of every trial"),
+    max_attempts: Optional[int] = typer.Option(None, min=1, max=1000, help="trials per episode before giving up (default: the preset's)"),
+    repetitions: Optional[int] = typer.Option(None, min=1, max=1000, help="episodes per ingredient and amount (default: the "
                                               "preset's; the paper's 4). Episode seeds do not depend on it, so "
                                               "more repetitions in a folder of fewer add episodes to it"),
     joint_error: float = typer.Option(0.0, min=0.0, max=0.1, help="rad: recovery demonstrations (DART): every "
@@ -122,7 +153,6 @@ def collect(
     from rich.progress import Progress
 
     from .experiments.collect import COLLECT_PRESETS, collect as run_collect, plan_specs
-    from .world import IngredientError
 
     if preset not in COLLECT_PRESETS:
         _fail(f"unknown preset {preset!r}; known: {', '.join(COLLECT_PRESETS)}")
@@ -137,10 +167,8 @@ def collect(
         settings = dataclasses.replace(settings, joint_error=joint_error,
                                        tracking=TrackingSettings(proportional=recovery_gain))
     file = str(ingredients_file) if ingredients_file else None
-    try:
-        total = len(plan_specs(settings, file))
-    except IngredientError as error:
-        _fail(str(error))
+    total = len(plan_specs(settings, file))
+    _output_folder(out)
     start = time.perf_counter()
     with Progress() as progress:
         task = progress.add_task("collecting", total=total)
@@ -189,38 +217,35 @@ def train(
                    "training for --mtrnn-epochs more epochs"),
 ) -> None:
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
-    from .data.episodes import DatasetError
     from .experiments.datasets import load_sequences
-    from .model import ModelFormatError, SequenceFormatError, TrainingStateError, load_model, rich_progress
-    from .model.config import ConfigError, Modalities, parse_names, preset as model_preset, with_image_encoder
+    from .model import load_model, rich_progress
+    from .model.config import Modalities, parse_names, preset as model_preset, with_image_encoder
 
-    try:
-        import dataclasses
+    import dataclasses
 
-        config = with_image_encoder(model_preset(preset, Modalities.parse(modalities)), encoder)
-        overrides = {"mtrnn_epochs": mtrnn_epochs, "mtrnn_learning_rate": mtrnn_learning_rate,
-                     "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
-                     "mtrnn_focus_weight": mtrnn_focus_weight, "mtrnn_input_noise": mtrnn_input_noise,
-                     "mtrnn_input_noise_blocks": None if mtrnn_input_noise_blocks is None
-                     else parse_names(mtrnn_input_noise_blocks)}
-        config = dataclasses.replace(config, train=dataclasses.replace(
-            config.train, **{name: value for name, value in overrides.items() if value is not None}))
-        motor = {"motor_source": motor_source, "motor_space": motor_space}
-        config = dataclasses.replace(config, model=dataclasses.replace(
-            config.model, **{name: value for name, value in motor.items() if value is not None}))
-        if train_feedback_rate is not None:
-            config = dataclasses.replace(config, model=dataclasses.replace(config.model, mtrnn=dataclasses.replace(
-                config.model.mtrnn, feedback_rate_train=train_feedback_rate)))
-        start = load_model(start_from, modalities=config.model.modalities) if start_from is not None else None
-        cae = config.model.cae
-        sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
-                                   config.model.motor_space)
-        with rich_progress() as progress:
-            from .model import train_model
+    config = with_image_encoder(model_preset(preset, Modalities.parse(modalities)), encoder)
+    overrides = {"mtrnn_epochs": mtrnn_epochs, "mtrnn_learning_rate": mtrnn_learning_rate,
+                 "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
+                 "mtrnn_focus_weight": mtrnn_focus_weight, "mtrnn_input_noise": mtrnn_input_noise,
+                 "mtrnn_input_noise_blocks": None if mtrnn_input_noise_blocks is None
+                 else parse_names(mtrnn_input_noise_blocks)}
+    config = dataclasses.replace(config, train=dataclasses.replace(
+        config.train, **{name: value for name, value in overrides.items() if value is not None}))
+    motor = {"motor_source": motor_source, "motor_space": motor_space}
+    config = dataclasses.replace(config, model=dataclasses.replace(
+        config.model, **{name: value for name, value in motor.items() if value is not None}))
+    if train_feedback_rate is not None:
+        config = dataclasses.replace(config, model=dataclasses.replace(config.model, mtrnn=dataclasses.replace(
+            config.model.mtrnn, feedback_rate_train=train_feedback_rate)))
+    start = load_model(start_from, modalities=config.model.modalities) if start_from is not None else None
+    _output_folder(out)
+    cae = config.model.cae
+    sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
+                               config.model.motor_space)
+    with rich_progress() as progress:
+        from .model import train_model
 
-            model = train_model(sequences, config, out, progress=progress, start_from=start)
-    except (ConfigError, DatasetError, ModelFormatError, SequenceFormatError, TrainingStateError) as error:
-        _fail(str(error))
+        model = train_model(sequences, config, out, progress=progress, start_from=start)
     curves = model.curves
     final = curves.mtrnn_loss[-1] if curves.mtrnn_loss else float("nan")
     per_value = curves.mtrnn_loss_per_value[-1] if curves.mtrnn_loss_per_value else float("nan")
@@ -246,7 +271,7 @@ def run(
     model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
     ingredient: str = typer.Option(..., help="catalogue name (or one from --ingredients)"),
     amount: Optional[float] = typer.Option(None, help="ml or blocks; default: the largest listed"),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0, help="trial seed"),
     preset: str = typer.Option("quick", help="world preset"),
     search: str = typer.Option("fast", help="latent search: fast | paper"),
     out: Path = typer.Option(Path("runs/trials"), help="folder for the trial JSON (and video)"),
@@ -259,26 +284,28 @@ def run(
     import json
 
     from .atomic import atomic_path
-    from .control.closed_loop import ClosedLoop, LoopError, LoopSettings, write_trial_video
+    from .control.closed_loop import ClosedLoop, LoopSettings, write_trial_video
     from .experiments.evaluate import TrialSpec
-    from .model import ModelFormatError, load_model
-    from .perception import SearchError, SearchSettings
-    from .world import IngredientError, Kitchen, WorldConfigError, WorldUnstableError, default_catalogue, world_preset
+    from .model import load_model
+    from .perception import SearchSettings
+    from .world import Kitchen, default_catalogue, world_preset
+    from .world.ingredients import check_amount
     from .world.scene import LEVEL_TILT
 
     _check_sensor_balance(sensor_balance)
-    try:
-        trained = load_model(model)
-        chosen = default_catalogue(ingredients_file)[ingredient]
-        _warn_unservable(chosen, chosen.amounts[-1] if amount is None else amount)
-        kitchen = Kitchen(chosen, chosen.amounts[-1] if amount is None else amount, world_preset(preset))
-        loop = ClosedLoop(trained, LoopSettings(search=SearchSettings(mode=search, sensor_balance=sensor_balance),
-                                                generation_feedback_rate=feedback_rate))
-        record = loop.run(kitchen, seed, keep_arrays=video is not None)
-    except (ModelFormatError, IngredientError, WorldConfigError, SearchError, LoopError) as error:
-        _fail(str(error))
-    except WorldUnstableError as error:
-        _fail(f"unstable simulation (trial invalid): {error}")
+    trained = load_model(model)
+    chosen = default_catalogue(ingredients_file)[ingredient]
+    amount = chosen.amounts[-1] if amount is None else amount
+    check_amount(chosen, amount)
+    config = world_preset(preset)
+    _output_folder(out)
+    if video is not None:
+        _output_folder(video.parent)
+    _warn_unservable(chosen, amount)
+    kitchen = Kitchen(chosen, amount, config)
+    loop = ClosedLoop(trained, LoopSettings(search=SearchSettings(mode=search, sensor_balance=sensor_balance),
+                                            generation_feedback_rate=feedback_rate))
+    record = loop.run(kitchen, seed, keep_arrays=video is not None)
     stem = TrialSpec(chosen.name, kitchen.amount, seed).stem
     with atomic_path(out / f"{stem}.json") as tmp:
         tmp.write_text(json.dumps(record.to_dict(), indent=2))
@@ -325,34 +352,31 @@ def evaluate(
     model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
     out: Path = typer.Option(..., help="study folder (created; a rerun resumes it)"),
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
-    seeds: int = typer.Option(2, min=1, help="seeds per ingredient and amount"),
+    seeds: int = typer.Option(2, min=1, max=1000, help="seeds per ingredient and amount"),
     conditions: str = typer.Option("fast,mean", help="per condition: fast | paper (latent search) | mean (no perception) | demonstrator (the scripted ceiling)"),
     preset: str = typer.Option("quick", help="world preset"),
-    workers: int = typer.Option(2, min=1, help="worker processes"),
+    workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
     feedback_rate: Optional[float] = FEEDBACK_RATE_OPTION,
     sensor_balance: str = SENSOR_BALANCE_OPTION,
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
-    from .control.closed_loop import LoopError
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
-    from .model import ModelFormatError, load_model
-    from .world import IngredientError, WorldConfigError, world_preset
+    from .model import load_model
+    from .world import world_preset
 
     _check_sensor_balance(sensor_balance)
     chosen = _conditions(conditions)
     file = str(ingredients_file) if ingredients_file else None
-    try:
-        world_preset(preset)
-        load_model(model)  # refuse a bad model folder here, not in every worker
-        specs = default_trials(trials, seeds, file)
-        settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
-                                    sensor_balance=sensor_balance)
-        with _trial_progress(len(specs) * len(chosen)) as progress:
-            summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
-                                   ingredients_file=file, progress=progress)
-    except (IngredientError, WorldConfigError, ModelFormatError, LoopError) as error:
-        _fail(str(error))
+    world_preset(preset)
+    load_model(model)  # refuse a bad model folder here, not in every worker
+    specs = default_trials(trials, seeds, file)
+    settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
+                                sensor_balance=sensor_balance)
+    _output_folder(out)
+    with _trial_progress(len(specs) * len(chosen)) as progress:
+        summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
+                               ingredients_file=file, progress=progress)
     for condition, result in summary["conditions"].items():
         stages = result["stages"]
         cells = ", ".join(f"{stage} {stages[stage]['successes']}/{result['valid']}" for stage in stages)
@@ -364,20 +388,16 @@ def evaluate(
 def reproduce(
     out: Path = typer.Option(..., help="run folder (created; a rerun finishes what is missing)"),
     preset: str = typer.Option("quick", help="smoke | quick | paper"),
-    workers: int = typer.Option(2, min=1, help="worker processes"),
+    workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
     with_ablation: bool = typer.Option(False, "--with-ablation", help="also the modality ablation (four more models)"),
 ) -> None:
     """The whole study: collect, train, the closed-loop studies, the latent PCA and the report."""
-    from .data.episodes import DatasetError
     from .experiments.reproduce import REPRODUCE_PRESETS, reproduce as run_reproduce
-    from .model import ModelFormatError, SequenceFormatError, TrainingStateError
 
     if preset not in REPRODUCE_PRESETS:
         _fail(f"unknown preset {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
-    try:
-        report = run_reproduce(out, preset, workers=workers, with_ablation=with_ablation, progress=typer.echo)
-    except (DatasetError, ModelFormatError, SequenceFormatError, TrainingStateError) as error:
-        _fail(str(error))
+    _output_folder(out)
+    report = run_reproduce(out, preset, workers=workers, with_ablation=with_ablation, progress=typer.echo)
     typer.echo(f"report: {report}")
 
 
@@ -390,33 +410,29 @@ def experiment_generalization(
     model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
     out: Path = typer.Option(..., help="study folder: records, summary, latent PCA, report.md (a rerun resumes)"),
     preset: str = typer.Option("quick", help="quick (2 seeds) | paper (5 seeds, the paper's) | smoke; also the world"),
-    seeds: Optional[int] = typer.Option(None, min=1, help="seeds per ingredient (default: the preset's)"),
+    seeds: Optional[int] = typer.Option(None, min=1, max=1000, help="seeds per ingredient (default: the preset's)"),
     conditions: str = typer.Option("fast,mean,demonstrator",  # generalization.GENERALIZATION_CONDITIONS
                                    help="fast | paper (latent search) | mean (no perception) | demonstrator (the ceiling)"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients",
                                                     help="your own ingredients (TOML) instead of the untrained ones"),
-    workers: int = typer.Option(2, min=1, help="worker processes"),
+    workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
 ) -> None:
     """Experiment 1: the untrained ingredients at 600 ml or 1 block, with the baselines; writes OUT/report.md."""
-    from .control.closed_loop import LoopError
     from .experiments.generalization import generalization, generalization_trials
     from .experiments.reproduce import REPRODUCE_PRESETS
-    from .model import ModelFormatError, load_model
-    from .world import IngredientError
+    from .model import load_model
 
     if preset not in REPRODUCE_PRESETS:
         _fail(f"--preset: unknown {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
     chosen = _conditions(conditions)
     count = REPRODUCE_PRESETS[preset].seeds if seeds is None else seeds
     file = str(ingredients_file) if ingredients_file else None
-    try:
-        load_model(model)
-        specs = generalization_trials(count, file)
-        with _trial_progress(len(specs) * len(chosen)) as progress:
-            report = generalization(model, out, seeds=count, world_preset=REPRODUCE_PRESETS[preset].world,
-                                    conditions=chosen, ingredients_file=file, workers=workers, progress=progress)
-    except (IngredientError, ModelFormatError, LoopError) as error:
-        _fail(str(error))
+    load_model(model)
+    specs = generalization_trials(count, file)
+    _output_folder(out)
+    with _trial_progress(len(specs) * len(chosen)) as progress:
+        report = generalization(model, out, seeds=count, world_preset=REPRODUCE_PRESETS[preset].world,
+                                conditions=chosen, ingredients_file=file, workers=workers, progress=progress)
     typer.echo(f"report: {report}")
 
 
@@ -430,14 +446,12 @@ def experiment_latent(
 ) -> None:
     """PCA of the learned Cs(0): contribution rates, the component that separates the tool, found Cs(0)."""
     from .experiments.latent import write_latent_experiment
-    from .model import ModelFormatError, load_model
-    from .world import IngredientError
+    from .model import load_model
 
-    try:
-        analysis = write_latent_experiment(load_model(model), out, study, condition,
-                                           str(ingredients_file) if ingredients_file else None)
-    except (ModelFormatError, IngredientError) as error:
-        _fail(str(error))
+    trained = load_model(model)
+    _output_folder(out)
+    analysis = write_latent_experiment(trained, out, study, condition,
+                                       str(ingredients_file) if ingredients_file else None)
     rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(analysis.contribution))
     seps = ", ".join(f"PC{i + 1} {v:.2f}" for i, v in enumerate(analysis.separability))
     typer.echo(f"contribution: {rates}")
@@ -452,31 +466,26 @@ def experiment_ablation(
     preset: str = typer.Option("quick", help="model preset"),
     world: str = typer.Option("quick", help="world preset of the trials (the one the data was recorded in)"),
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
-    seeds: int = typer.Option(2, min=1, help="seeds per ingredient and amount"),
+    seeds: int = typer.Option(2, min=1, max=1000, help="seeds per ingredient and amount"),
     sets: Optional[str] = typer.Option(None, help="input sets, separated by ';' (default: the paper's five, "
                                        "image,force,tactile;image,force;image,tactile;image;force,tactile)"),
-    workers: int = typer.Option(2, min=1, help="worker processes"),
+    workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
 ) -> None:
     """Experiment 2: one model per input set, each run on the trained ingredients; writes OUT/report.md."""
-    from .data.episodes import DatasetError
     from .experiments.ablation import INPUT_SETS, ablation as run_ablation
     from .experiments.evaluate import EvaluateSettings, default_trials
     from .experiments.report import write_report
-    from .model import ModelFormatError, SequenceFormatError, TrainingStateError
-    from .model.config import ConfigError, Modalities
-    from .world import IngredientError, WorldConfigError, world_preset
+    from .model.config import Modalities
+    from .world import world_preset
 
     chosen = INPUT_SETS if sets is None else tuple(item.strip() for item in sets.split(";") if item.strip())
-    try:
-        for item in chosen:
-            Modalities.parse(item)
-        world_preset(world)
-        specs = default_trials(trials, seeds)
-        studies = run_ablation(data, out, specs, model_preset_name=preset, input_sets=chosen, workers=workers,
-                               settings=EvaluateSettings(world_preset=world), progress=typer.echo)
-    except (ConfigError, DatasetError, IngredientError, WorldConfigError, ModelFormatError, SequenceFormatError,
-            TrainingStateError) as error:
-        _fail(str(error))
+    for item in chosen:
+        Modalities.parse(item)
+    world_preset(world)
+    specs = default_trials(trials, seeds)
+    _output_folder(out)
+    studies = run_ablation(data, out, specs, model_preset_name=preset, input_sets=chosen, workers=workers,
+                           settings=EvaluateSettings(world_preset=world), progress=typer.echo)
     report = write_report(out, {}, None, [f"Modality ablation: model preset `{preset}`, world `{world}`, "
                                           f"trials `{trials}`, {seeds} seed(s)."], ablation=studies)
     typer.echo(f"report: {report}")
@@ -489,10 +498,7 @@ def dataset_info(folder: Path) -> None:
 
     from .data.episodes import DatasetError, list_episodes, read_episode
 
-    try:
-        paths = list_episodes(folder)
-    except DatasetError as error:
-        _fail(str(error))
+    paths = list_episodes(folder)
     if not paths:
         _fail(f"{folder}: no episodes")
     rows: dict[tuple[str, float], list] = {}
@@ -526,15 +532,13 @@ def dataset_info(folder: Path) -> None:
 @dataset_app.command("video")
 def dataset_video(folder: Path, episode: str, out: Optional[Path] = typer.Option(None, help="mp4 or gif path")) -> None:
     """Write one episode's camera view beside its sensor traces as a video."""
-    from .data.episodes import DatasetError, read_episode
+    from .data.episodes import read_episode
     from .data.media import write_episode_video
 
     path = folder / (episode if episode.endswith(".h5") else f"{episode}.h5")
-    try:
-        recorded = read_episode(path)
-    except DatasetError as error:
-        _fail(str(error))
+    recorded = read_episode(path)
     target = out or path.with_suffix(".mp4")
+    _output_folder(target.parent)
     traces = {key: recorded.obs[key] for key in ("joints", "force", "tactile", "grip")}
     meta = recorded.meta
     write_episode_video(recorded.obs["image"], traces, target, phase_boundary=meta.stir_steps,

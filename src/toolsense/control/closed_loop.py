@@ -32,6 +32,7 @@ import torch
 
 from ..data.images import ImageSizeError, fit_image_size
 from ..data.media import write_episode_video
+from ..errors import ToolsenseError
 from ..model.mtrnn import mix_feedback
 from ..model.normalize import assemble_io
 from ..model.trained import TrainedModel
@@ -44,7 +45,7 @@ from ..world.scene import KitchenLayout
 from .motor_space import joint_targets, motor_values
 
 
-class LoopError(ValueError):
+class LoopError(ToolsenseError, ValueError):
     """A model and a world that cannot work together (image size, modalities, dimensions)."""
 
 

@@ -33,6 +33,7 @@ import h5py
 import numpy as np
 
 from ..atomic import atomic_path, finished_files
+from ..errors import ToolsenseError
 from ..messages import finite_number, first_line, shown, shown_name
 
 FORMAT_VERSION = 1
@@ -40,7 +41,7 @@ LOWDIM = {"joints": 7, "grip": 1, "force": 6, "tactile": 4}
 MODALITIES = ("image", *LOWDIM)
 
 
-class DatasetError(ValueError):
+class DatasetError(ToolsenseError, ValueError):
     """A malformed episode file or dataset folder; the message names the file and the field."""
 
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ToolsenseError
 
-class ImageSizeError(ValueError):
+
+class ImageSizeError(ToolsenseError, ValueError):
     """Frames that cannot be brought to the model's input size."""
 
 

@@ -4,16 +4,16 @@ Never imports MuJoCo: the model sees only arrays (`SequenceArrays`), so it train
 same on simulated or real robot data.
 """
 
-from toolsense.model.cae import CAE, ImageDecoder, ImageEncoder, encode_frames
-from toolsense.model.checkpoint import ModelFormatError, load_model, save_model
-from toolsense.model.config import (EXPERIMENT_2_INPUT_SETS, PRESET_NAMES, CAEConfig,
+from .cae import CAE, ImageDecoder, ImageEncoder, encode_frames
+from .checkpoint import ModelFormatError, load_model, save_model
+from .config import (EXPERIMENT_2_INPUT_SETS, PRESET_NAMES, CAEConfig,
                                     ConfigError, Modalities, ModelConfig, MTRNNConfig, RunConfig,
                                     TrainConfig, preset)
-from toolsense.model.mtrnn import MTRNN, Rollout, mix_feedback, sequence_losses
-from toolsense.model.normalize import IONormalizer, MinMaxScaler
-from toolsense.model.sequences import SequenceArrays, SequenceFormatError
-from toolsense.model.trained import LatentCode, TrainedModel, TrainingCurves, resolve_device
-from toolsense.model.training import (ProgressEvent, TrainingStateError, rich_progress,
+from .mtrnn import MTRNN, Rollout, mix_feedback, sequence_losses
+from .normalize import IONormalizer, MinMaxScaler
+from .sequences import SequenceArrays, SequenceFormatError
+from .trained import LatentCode, TrainedModel, TrainingCurves, resolve_device
+from .training import (ProgressEvent, TrainingStateError, rich_progress,
                                       train_model)
 
 __all__ = [

@@ -13,9 +13,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from toolsense.model.config import CAEConfig
-from toolsense.model.frames import FrameFeatures, images_to_tensor, strided_conv
-from toolsense.model.keypoints import KeypointDecoder, KeypointEncoder
+from .config import CAEConfig
+from .frames import FrameFeatures, images_to_tensor, strided_conv
+from .keypoints import KeypointDecoder, KeypointEncoder
 
 __all__ = ["CAE", "ImageDecoder", "ImageEncoder", "encode_frames", "images_to_tensor", "reconstruction_loss"]
 

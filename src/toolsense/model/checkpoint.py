@@ -32,12 +32,14 @@ import safetensors.torch
 import torch
 from torch import Tensor
 
-from toolsense.messages import first_line, shown
-from toolsense.model.cae import CAE
-from toolsense.model.config import ConfigError, Modalities, RunConfig
-from toolsense.model.mtrnn import MTRNN
-from toolsense.model.normalize import IONormalizer
-from toolsense.model.trained import (ContinuedFrom, LatentCode, TrainedModel, TrainingCurves,
+from ..errors import ToolsenseError
+from ..messages import first_line, shown
+from .cae import CAE
+from .config import ConfigError, Modalities, RunConfig
+from .mtrnn import MTRNN
+from .normalize import IONormalizer
+from .trained import (ContinuedFrom, LatentCode, TrainedModel, TrainingCurves,
+
                                      resolve_device)
 
 FORMAT_NAME = "toolsense-model"
@@ -50,7 +52,7 @@ CURVES_PNG = "training_curves.png"
 CURVE_COLUMNS = ("stage", "epoch", "loss", "loss_per_value")
 
 
-class ModelFormatError(ValueError):
+class ModelFormatError(ToolsenseError, ValueError):
     """A model directory is missing a file, or a file disagrees with the model's format."""
 
 

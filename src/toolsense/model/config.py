@@ -17,7 +17,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from toolsense.messages import finite_number, shown, shown_name
+from ..errors import ToolsenseError
+from ..messages import finite_number, shown, shown_name
 
 MOTOR_SIZE = 7
 """6 arm joint angles + 1 gripper angle."""
@@ -35,7 +36,7 @@ PresetName = Literal["tiny", "quick", "paper"]
 PRESET_NAMES: tuple[str, ...] = ("tiny", "quick", "paper")
 
 
-class ConfigError(ValueError):
+class ConfigError(ToolsenseError, ValueError):
     """A configuration value is invalid; the message names the field."""
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from toolsense.model.config import CAEConfig
+from .config import CAEConfig
 
 
 def images_to_tensor(images: np.ndarray | Tensor, config: CAEConfig,

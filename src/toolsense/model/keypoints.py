@@ -20,8 +20,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from toolsense.model.config import CAEConfig
-from toolsense.model.frames import FrameFeatures, strided_conv
+from .config import CAEConfig
+from .frames import FrameFeatures, strided_conv
 
 
 def _cell_centres(height: int, width: int, like: Tensor) -> tuple[Tensor, Tensor]:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from toolsense.model.config import MTRNNConfig
+from .config import MTRNNConfig
 
 
 class MTRNN(nn.Module):

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from toolsense.messages import finite_number, shown
-from toolsense.model.config import IOBlock
+from ..messages import finite_number, shown
+from .config import IOBlock
 
 SCALED_LOW = -0.9
 SCALED_HIGH = 0.9

@@ -8,10 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from toolsense.model.config import FORCE_SIZE, GRIP_SIZE, MOTOR_SIZE, TACTILE_SIZE, CAEConfig
+from ..errors import ToolsenseError
+from .config import FORCE_SIZE, GRIP_SIZE, MOTOR_SIZE, TACTILE_SIZE, CAEConfig
 
 
-class SequenceFormatError(ValueError):
+class SequenceFormatError(ToolsenseError, ValueError):
     """A sequence's arrays do not have the shapes, types or values the model needs."""
 
 

@@ -9,11 +9,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from toolsense.model.cae import CAE, encode_frames
-from toolsense.model.config import ModelConfig, RunConfig
-from toolsense.model.mtrnn import MTRNN, Rollout
-from toolsense.model.normalize import IONormalizer, assemble_io, split_io
-from toolsense.model.sequences import SequenceArrays
+from .cae import CAE, encode_frames
+from .config import ModelConfig, RunConfig
+from .mtrnn import MTRNN, Rollout
+from .normalize import IONormalizer, assemble_io, split_io
+from .sequences import SequenceArrays
 
 
 def resolve_device(name: str) -> torch.device:

@@ -23,14 +23,16 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from toolsense.model.cae import CAE, encode_frames, images_to_tensor, reconstruction_loss
-from toolsense.model.checkpoint import (MODEL_JSON, ModelFormatError, atomic_save_tensors,
+from ..errors import ToolsenseError
+from .cae import CAE, encode_frames, images_to_tensor, reconstruction_loss
+from .checkpoint import (MODEL_JSON, ModelFormatError, atomic_save_tensors,
                                         load_model, read_tensors, save_model)
-from toolsense.model.config import ModelConfig, RunConfig, TrainConfig
-from toolsense.model.mtrnn import MTRNN
-from toolsense.model.normalize import IONormalizer
-from toolsense.model.sequences import SequenceArrays, SequenceFormatError
-from toolsense.model.trained import (ContinuedFrom, TrainedModel, TrainingCurves, io_matrix,
+from .config import ModelConfig, RunConfig, TrainConfig
+from .mtrnn import MTRNN
+from .normalize import IONormalizer
+from .sequences import SequenceArrays, SequenceFormatError
+from .trained import (ContinuedFrom, TrainedModel, TrainingCurves, io_matrix,
+
                                      latent_codes_for, resolve_device)
 
 STATE_DIR = "training_state"
@@ -51,7 +53,7 @@ class ProgressEvent:
 ProgressCallback = Callable[[ProgressEvent], None]
 
 
-class TrainingStateError(ValueError):
+class TrainingStateError(ToolsenseError, ValueError):
     """A saved training state belongs to other data or another configuration."""
 
 

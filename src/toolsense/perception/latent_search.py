@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from ..errors import ToolsenseError
 from ..model.trained import TrainedModel
 
 MODES = ("paper", "fast", "mean")
@@ -40,7 +41,7 @@ FAST_OPTIMIZERS = ("lbfgs", "adam")
 SENSOR_BALANCES = ("sum", "per_modality")
 
 
-class SearchError(ValueError):
+class SearchError(ToolsenseError, ValueError):
     """Invalid search settings or observations."""
 
 

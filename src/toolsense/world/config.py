@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from ..errors import ToolsenseError
 from ..messages import finite_number, shown
 
 MAX_IMAGE_SIDE = 4096
@@ -26,7 +27,7 @@ _POSITIVE_NUMBERS = ("timestep", "solver_tolerance", "impratio", "control_hz", "
 _POSITIVE_INTEGERS = ("solver_iterations", "image_width", "image_height", "stir_steps", "motion_steps")
 
 
-class WorldConfigError(ValueError):
+class WorldConfigError(ToolsenseError, ValueError):
     """An invalid world setting; the message names the field."""
 
 

@@ -22,10 +22,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..errors import ToolsenseError
 from ..messages import finite_number, shown
 
 
-class IngredientError(ValueError):
+class IngredientError(ToolsenseError, ValueError):
     """A malformed ingredient file or entry; the message names the file, ingredient and field."""
 
 
@@ -211,10 +212,9 @@ def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingre
         amount = finite_number(raw)
         if amount is None or amount <= 0:
             raise fail("amounts", f"expected positive numbers, got {shown(raw)}")
-        if kind is Kind.BLOCK and (amount != int(amount) or amount > 4):
-            raise fail("amounts", f"blocks come in whole numbers from 1 to 4, got {shown(raw)}")
-        if kind.is_particles and amount > 1500:
-            raise fail("amounts", f"{shown(raw)} ml does not fit the pot (at most 1500)")
+        problem = amount_problem(kind, amount)
+        if problem:
+            raise fail("amounts", problem)
         amounts.append(amount)
 
     if kind.is_particles:
@@ -242,6 +242,29 @@ def _parse_ingredient(entry: Mapping[str, Any], where: str, index: int) -> Ingre
         block_size=vector("block_size", 0.01, 0.14),
         shape=shape, trained=trained, amounts=tuple(amounts), description=description,
     )
+
+
+# What the pot holds: four blocks side by side on its bottom, 1.5 l of particles below its rim.
+MAX_BLOCKS = 4
+MAX_PARTICLE_ML = 1500.0
+
+
+def amount_problem(kind: Kind, amount: float) -> str | None:
+    """Why ``amount`` of an ingredient of ``kind`` cannot go into the pot, or None if it can."""
+    if isinstance(amount, bool) or not isinstance(amount, (int, float)) or not math.isfinite(amount) or amount <= 0:
+        return f"expected a positive amount, got {shown(amount)}"
+    if kind is Kind.BLOCK and (amount != int(amount) or amount > MAX_BLOCKS):
+        return f"blocks come in whole numbers from 1 to {MAX_BLOCKS}, got {shown(amount)}"
+    if kind.is_particles and amount > MAX_PARTICLE_ML:
+        return f"{shown(amount)} ml does not fit the pot (at most {MAX_PARTICLE_ML:g})"
+    return None
+
+
+def check_amount(ingredient: Ingredient, amount: float) -> None:
+    """Refuse, in one line, an amount the pot cannot hold."""
+    problem = amount_problem(ingredient.kind, amount)
+    if problem:
+        raise IngredientError(f"ingredient {shown(ingredient.name)}: amount: {problem}")
 
 
 # Liquids are served at 600 ml, as in the paper. A liquid levels, so a cup fills only below the

@@ -14,10 +14,11 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..errors import ToolsenseError
 from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot, working_point
 
 
-class IKError(RuntimeError):
+class IKError(ToolsenseError, RuntimeError):
     """The arm cannot reach a requested pose within tolerance."""
 
 

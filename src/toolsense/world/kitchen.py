@@ -18,9 +18,10 @@ from typing import Callable, Iterator
 import mujoco
 import numpy as np
 
+from ..errors import ToolsenseError
 from .config import WorldConfig
 from .geometry import mat_to_quat
-from .ingredients import Ingredient, Kind
+from .ingredients import Ingredient, Kind, check_amount
 from .motions import StirSettings, stir_joint_targets
 from .scene import (
     ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, HANDLE_RADIUS, LADLE_CUP_DEPTH,
@@ -29,7 +30,7 @@ from .scene import (
 )
 
 
-class WorldUnstableError(RuntimeError):
+class WorldUnstableError(ToolsenseError, RuntimeError):
     """The simulation produced NaN, an exploding body or a solver failure; results are invalid."""
 
 
@@ -95,8 +96,7 @@ class Kitchen:
 
     def __init__(self, ingredient: Ingredient, amount: float, config: WorldConfig = WorldConfig(),
                  layout: KitchenLayout = KitchenLayout(), stir: StirSettings = StirSettings()) -> None:
-        if amount <= 0 or not math.isfinite(amount):
-            raise ValueError(f"amount must be positive, got {amount!r}")
+        check_amount(ingredient, amount)
         self.ingredient = ingredient
         self.amount = float(amount)
         self.config = config
