@@ -143,7 +143,9 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
             wanted_heel = along - half_extent - 0.006 - length
             heel = max(wanted_heel, -reach)
             short_of_centre = max(0.0, along + 0.01 - (reach - 0.004))  # the tip must end beyond the block's middle
-            score = (heel - wanted_heel) + 2.0 * short_of_centre + slide.yaw_cost * abs(yaw)
+            off_radius = abs(math.atan2(offset[0] * direction[1] - offset[1] * direction[0], offset @ direction))
+            score = ((heel - wanted_heel) + 2.0 * short_of_centre + slide.yaw_cost * abs(yaw)
+                     + slide.radial_cost * off_radius)
             start_heel = -reach if slide.from_wall else heel
             candidates.append((score, int(body_index), yaw, start_heel, reach - 0.004, offset - along * direction))
     if not candidates:

@@ -176,6 +176,9 @@ class SlideSettings:
     yaw_step_deg: float = 15.0
     press: float = 0.002  # m: the blade is aimed this far below the pot's bottom while it slides
     yaw_cost: float = 0.0005  # m of lost room behind the block worth one radian of turning away from +y
+    # m of lost room worth one radian between the slide and the pot's radius through the block
+    # (pushed off its radius, a block against the round wall may slide along it; docs/demonstrations.md)
+    radial_cost: float = 0.0
     # Start with the heel at the near wall wherever the block lies along the slide (the blade then
     # pushes it to the far wall), instead of with the tip 6 mm short of the block.
     from_wall: bool = False
