@@ -126,16 +126,18 @@ def main() -> None:
     tracking = TrackingSettings(**json.loads(args.tracking))
     catalogue = default_catalogue()
     names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
+    drawn_names: set[str] = set()
     if args.random_ingredients:
         drawn = random_ingredients(catalogue, args.random_ingredients, args.seed)
         catalogue = catalogue.merged(drawn)
         names = ([n for n in args.ingredients.split(",") if n] if args.ingredients else []) + drawn.names()
+        drawn_names = set(drawn.names())
     variants = [v for v in args.variants.split(",") if v]
     jobs = []
     for name in names:
         ingredient = catalogue[name]
         default = (1.0, 2.0) if ingredient.kind is Kind.BLOCK else (300.0, 600.0)
-        if args.amounts == "catalogue":
+        if args.amounts == "catalogue" or (name in drawn_names and not args.amounts):
             amounts = list(ingredient.amounts)
         else:
             amounts = [float(a) for a in args.amounts.split(",") if a] or default

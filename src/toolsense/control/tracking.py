@@ -5,20 +5,22 @@ joint error of 0.025 rad leaves the turner's blade over a block instead of under
 watches the tool and corrects. `PlanFollower` does so in joint space: before each step it
 compares the measured arm angles with those the unperturbed plan puts the arm at (found by
 simulating the plan ahead, ``Kitchen.lookahead``, so the deflection of pressing onto the pot's
-bottom is expected, not corrected) and sends the plan's next command corrected against the
-deviation:
+bottom is expected, not corrected) and corrects the plan's next command (arm joints only):
 
-    deviation_k = measured_k - expected_k
-    running_k   = running_{k-1} + integral * deviation_k
-    command_k   = plan_k - proportional * deviation_k - running_k          (arm joints only)
+    deviation_k   = measured_k - expected_k
+    disturbance_k = (deviation_k - sum_i h_i correction_{k-i}) / sum_i h_i
+    correction_k+1 = - proportional * deviation_k
+                     - rejection * (disturbance_k + trend * delay * (disturbance_k - disturbance_k-1))
 
-``integral`` 1 cancels a drift that changes slowly in one step (the demonstrator that must serve
-whatever error it is given); ``proportional`` alone corrects a fraction of what it sees, so the
-arm stays visibly off the plan and each command is a function of the deviation it answers. That
-is what a learner can learn a recovery from (DART, Laskey et al. 2017): the demonstrations keep
-the follower's command as the target and the executed one as what the robot did, and since the
-command depends only on the observed deviation, the injected noise averages out of it while the
-correction stays.
+where ``h`` is the servo's impulse response (how much of a command change shows in the arm
+1, 2, ... steps later) and ``delay`` its mean lag: the disturbance is the offset on the commands
+that the follower's own corrections do not explain. ``rejection`` 1 with ``trend`` 1 cancels a
+slow drift almost entirely (the demonstrator that must serve whatever error it is given).
+``proportional`` alone corrects a fraction of what it sees, so the arm stays visibly off the plan
+and each command is a function of the deviation it answers. That is what a learner can learn a
+recovery from (DART, Laskey et al. 2017): the demonstrations keep the follower's command as the
+target and the executed one as what the robot did, and since the command depends only on the
+observed deviation, the injected noise averages out of it while the correction stays.
 """
 
 from __future__ import annotations
