@@ -121,9 +121,15 @@ def test_training_continues_from_a_finished_model(tmp_path, tiny_trained, make_s
     config = dataclasses.replace(start.config, train=dataclasses.replace(
         start.config.train, mtrnn_epochs=40, mtrnn_learning_rate=1e-3, mtrnn_motor_weight=2.0))
     continued = train_model(tiny_trained.sequences, config, tmp_path / "continued", start_from=start)
-    # it starts where the start model ended (weighted loss: at least the unweighted), not afresh
+    # it starts where the start model ended, not afresh: its first loss is Eq. 5 at the start
+    # model's weights and Cs(0), with the new motor weight
     first = continued.curves.mtrnn_loss[0]
-    assert start.curves.mtrnn_loss[-1] <= first < 0.1 * start.curves.mtrnn_loss[0]
+    targets = torch.as_tensor(np.stack([start.io_matrix(s) for s in tiny_trained.sequences]))
+    at_start = start.mtrnn.sequence_losses(start.initial_slow_states(), targets,
+                                           config.model.mtrnn.feedback_rate_train,
+                                           motor_loss_weights(config.model, 2.0)).sum()
+    assert first == pytest.approx(float(at_start.detach()), rel=1e-4)
+    assert first < 0.1 * start.curves.mtrnn_loss[0]
     assert len(continued.curves.mtrnn_loss) == 40 and not continued.curves.cae_loss
     for a, b in zip(continued.cae.state_dict().values(), start.cae.state_dict().values()):
         assert torch.equal(a, b)

@@ -35,6 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..world.geometry import yaw_of
 from ..world.ingredients import Kind
 from ..world.kinematics import ArmIK, IKError, Pose
 from ..world.judge import StageRecord, TrialMonitor
@@ -98,11 +99,6 @@ def grip_for(kitchen: Kitchen) -> float:
     return float(min(grip, kitchen.config.max_grip_force))
 
 
-def _yaw_of(quat: np.ndarray) -> float:
-    w, x, y, z = quat
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
 def slide_direction(yaw: float) -> np.ndarray:
     """Unit (x, y) direction a turner at ``yaw`` slides in: along its blade, +y at yaw 0."""
     return np.array([-math.sin(yaw), math.cos(yaw)])
@@ -129,7 +125,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     candidates: list[tuple[float, int, float, float, float, np.ndarray]] = []
     for body_index in on_bottom:
         offset = positions[body_index, :2] - centre
-        block_yaw = _yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{body_index}").id])
+        block_yaw = yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{body_index}").id])
         long_axis = np.array([math.cos(block_yaw), math.sin(block_yaw)])
         short_axis = np.array([-long_axis[1], long_axis[0]])
         for yaw in slide.yaws():

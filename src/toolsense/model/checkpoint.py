@@ -32,6 +32,7 @@ import safetensors.torch
 import torch
 from torch import Tensor
 
+from ..atomic import atomic_path
 from ..errors import ToolsenseError
 from ..messages import first_line, shown
 from .cae import CAE
@@ -57,13 +58,11 @@ class ModelFormatError(ToolsenseError, ValueError):
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write to a temporary file beside ``path`` and rename it over, so readers never see half."""
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(temporary, "wb") as handle:
+    """Write ``data`` through `atomic_path`, flushed to disk before the rename: readers never see half."""
+    with atomic_path(path) as temporary, open(temporary, "wb") as handle:
         handle.write(data)
         handle.flush()
         os.fsync(handle.fileno())
-    os.replace(temporary, path)
 
 
 def atomic_save_tensors(path: Path, tensors: dict[str, Tensor],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -60,3 +62,9 @@ def look_at_xyaxes(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.arra
     right /= np.linalg.norm(right)
     camera_up = np.cross(right, forward)
     return np.concatenate([right, camera_up])
+
+
+def yaw_of(quat: np.ndarray) -> float:
+    """Rotation about the world's z axis (rad) of a (w, x, y, z) quaternion."""
+    w, x, y, z = quat
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))

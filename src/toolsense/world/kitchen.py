@@ -505,13 +505,13 @@ class Kitchen:
             usable = lay.pot_radius - radius - 0.002
             grid = np.arange(-usable, usable + 1e-9, spacing)
             layer = [(x, y) for x in grid for y in grid if math.hypot(x, y) <= usable]
-            offset = rng.uniform(-0.5, 0.5, size=2) * spacing * 0.5
+            rng.uniform(-0.5, 0.5, size=2)  # an unused draw, kept so every seed lays the bed out as it always has
             rng.shuffle(layer)
             for index in range(self.count):
                 level, slot = divmod(index, len(layer))
                 x, y = layer[slot]
                 jitter = rng.uniform(-0.02, 0.02, size=2) * spacing
-                pos = np.array([cx + x + offset[0] * 0 + jitter[0], cy + y + jitter[1],
+                pos = np.array([cx + x + jitter[0], cy + y + jitter[1],
                                 lay.pot_bottom_z + radius + 0.002 + level * spacing])
                 adr = self._ingredient_qpos[index]
                 d.qpos[adr:adr + 3] = pos

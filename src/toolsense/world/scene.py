@@ -132,7 +132,6 @@ def _round_container(body: mujoco.MjsBody, prefix: str, radius: float, height: f
           pos=frame_pos + rot @ np.array([0, 0, -bottom_half]), quat=frame_quat,
           rgba=rgba, group=group, name=f"{prefix}_bottom", friction=friction, mass=piece_mass)
     half_width = (radius + thickness) * math.tan(math.pi / segments) * 1.04
-    slant_height = height / math.cos(flare)
     for k in range(segments):
         angle = 2 * math.pi * k / segments
         radial = np.array([math.cos(angle), math.sin(angle), 0.0])
