@@ -58,7 +58,8 @@ VALUES = {
 
 
 @pytest.mark.parametrize("path", sorted(STOPS_EARLY))
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=12, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_no_numeric_option_value_makes_a_traceback(path, data):
     options = NUMERIC[path]

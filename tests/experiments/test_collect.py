@@ -104,10 +104,12 @@ def test_unstable_trials_are_retried_and_counted_apart(tmp_path):
 def test_a_folder_collected_with_another_perturbation_is_not_resumed_into(tmp_path):
     from toolsense.control.tracking import RECOVERY
     from toolsense.data.episodes import DatasetError
+    from toolsense.experiments.collect import _check_resumable
 
-    collect(tmp_path, SETTINGS, workers=1, planner_factory=still_planner_factory)
+    (tmp_path / "collect.json").write_text(json.dumps({"settings": dataclasses.asdict(SETTINGS)}))
     perturbed = dataclasses.replace(SETTINGS, joint_error=0.01, tracking=RECOVERY)
     with pytest.raises(DatasetError, match=r"collect\.json: field 'settings\.joint_error'"):
-        collect(tmp_path, perturbed, workers=1)
-    more = dataclasses.replace(SETTINGS, repetitions=3)  # more of the same is fine
-    assert collect(tmp_path, more, workers=1, planner_factory=still_planner_factory).kept == 0
+        collect(tmp_path, perturbed, workers=1)  # refused before any trial
+    with pytest.raises(DatasetError, match=r"field 'settings\.base_seed'"):
+        _check_resumable(tmp_path, dataclasses.replace(SETTINGS, base_seed=7))
+    _check_resumable(tmp_path, dataclasses.replace(SETTINGS, repetitions=3, max_attempts=9))  # more of the same
