@@ -43,8 +43,8 @@ def test_search_recovers_a_known_initial_slow_state(trained, mode, optimizer):
     # measured (pytest -s): fast with L-BFGS 3e-5 -> 2e-8 in 12 evaluations, error 0.000; paper
     # (3000 plain steps from 0) 3.2 -> 6e-3, error 0.04 with families 0.70 apart on one machine,
     # 2.06 -> 0.30, error 0.33 with the tiny model another CPU trained (float rounding differs, and
-    # so does the model): plain descent from 0 gets nearer the point, and may stop in a basin short
-    # of it, as it does on the quick model (docs/closed_loop.md)
+    # so does the model): plain descent from 0 gets nearer the point and may stop in a basin short
+    # of it, still within the right family
     if mode == "fast":
         assert result.loss < 1e-3 and error < 0.1 * between
     else:
