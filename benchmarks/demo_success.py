@@ -1,7 +1,7 @@
 """Success of the scripted demonstrator and its wrong variants over the ingredient catalogue.
 
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
-              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01] [--tracking '{"integral": 1}']
+              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01] [--tracking '{"rejection": 1, "trend": 1}']
               [--layout '{"pot_radius": 0.075}'] [--scoop '{"start": -0.03, "end": 0.03}']
               [--slide '{"yaw_range_deg": [-45, 45]}'] [--world '{"wrist_spring": 300}']
 
@@ -18,7 +18,7 @@ those trials apart as well (``--amounts catalogue`` runs only them). ``--joint-e
 a smooth error of about that size (RMS) to each arm joint of the executed plan, two sinusoids of
 3-9 s periods with seeded phases, the kind of slow drift a learned policy's commands show
 (``benchmarks/rollout_precision.py`` measures a model's): how precise a policy must be.
-``--tracking '{"integral": 1}'`` lets the demonstrator correct the deviation it measures in the
+``--tracking '{"rejection": 1, "trend": 1}'`` lets the demonstrator correct the deviation it measures in the
 arm's angles (``toolsense.control.tracking``): how much of that error re-planning takes back.
 ``--random-ingredients N --seed S`` runs N ingredients nobody wrote down instead, drawn within
 the catalogue's ranges per kind (thin slices and soft grippy blocks among them) at their declared
@@ -106,7 +106,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--joint-error", type=float, default=0.0, help="rad: a smooth error on every arm joint")
     parser.add_argument("--tracking", default="{}", help="TrackingSettings fields as JSON: how the demonstrator "
-                        "corrects the arm's deviation from its plan ('{\"integral\": 1}': drift rejected; "
+                        "corrects the arm's deviation from its plan ('{\"rejection\": 1, \"trend\": 1}': drift rejected; "
                         "default: blind)")
     parser.add_argument("--random-ingredients", type=int, default=0, help="N ingredients drawn within the "
                         "catalogue's ranges (toolsense.world.ingredients.random_ingredients), at 600 ml or 1 block, "
@@ -125,12 +125,13 @@ def main() -> None:
     world_from(args.preset, args.world)
     tracking = TrackingSettings(**json.loads(args.tracking))
     catalogue = default_catalogue()
-    names = [n for n in args.ingredients.split(",") if n] or catalogue.names()
+    given = [n for n in args.ingredients.split(",") if n]
+    names = given or catalogue.names()
     drawn_names: set[str] = set()
     if args.random_ingredients:
         drawn = random_ingredients(catalogue, args.random_ingredients, args.seed)
         catalogue = catalogue.merged(drawn)
-        names = ([n for n in args.ingredients.split(",") if n] if args.ingredients else []) + drawn.names()
+        names = given + drawn.names()
         drawn_names = set(drawn.names())
     variants = [v for v in args.variants.split(",") if v]
     jobs = []

@@ -116,8 +116,9 @@ class PlanFollower:
         if self.offsets.shape != self.plan.shape:
             raise ValueError(f"offsets of shape {self.offsets.shape} do not fit a plan of {self.plan.shape}")
         self.expected = expected_arm_path(kitchen, self.plan) if settings.active else None
+        self._impulse, self._delay = settings.impulse_response, settings.delay
         # what the follower added to the plan's last commands, the latest first
-        self._corrections = np.zeros((len(settings.servo_response), 6))
+        self._corrections = np.zeros((len(self._impulse), 6))
         self._disturbance = np.zeros(6)  # the last estimate of what moved the arm off its path
 
     def __len__(self) -> int:
@@ -129,14 +130,12 @@ class PlanFollower:
         if self.expected is not None and step > 0:
             s = self.settings
             deviation = self.kitchen.arm_angles - self.expected[step - 1]
-            impulse = s.impulse_response
             # the part of the deviation the follower's own corrections do not explain, as the
             # constant offset on the commands that would cause it
-            explained = impulse @ self._corrections[:len(impulse)]
-            disturbance = (deviation - explained) / impulse.sum()
+            disturbance = (deviation - self._impulse @ self._corrections) / self._impulse.sum()
             change = disturbance - self._disturbance
             self._disturbance = disturbance
-            correction = -s.proportional * deviation - s.rejection * (disturbance + s.trend * s.delay * change)
+            correction = -s.proportional * deviation - s.rejection * (disturbance + s.trend * self._delay * change)
             self._corrections = np.concatenate([correction[None], self._corrections[:-1]])
             command[ARM] += correction
         return command, command + self.offsets[step]

@@ -406,10 +406,8 @@ def _train_mtrnn(targets: Tensor, step_weights: Tensor | None, config: RunConfig
         for group in optimizer.param_groups:  # a function of the epoch alone, so a resumed run matches
             group["lr"] = annealed_learning_rate(train, epoch)
         optimizer.zero_grad(set_to_none=True)
-        clean = targets if fed is None else fed
-        inputs = noisy_inputs(clean, noise_scale, _seed(config, 3, epoch))
-        if inputs is None and fed is not None:
-            inputs = fed
+        noisy = noisy_inputs(targets if fed is None else fed, noise_scale, _seed(config, 3, epoch))
+        inputs = fed if noisy is None else noisy  # None: the targets themselves are fed
         loss = mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train, io_weights,
                                      step_weights, inputs).sum()
         loss.backward()
