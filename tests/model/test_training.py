@@ -151,6 +151,12 @@ def test_training_continues_from_a_finished_model(tmp_path, tiny_trained, make_s
         config.model.mtrnn, fast_size=13)))
     with pytest.raises(TrainingStateError, match="field 'config.model'"):
         train_model(tiny_trained.sequences, wider, tmp_path / "wider", start_from=start)
+    # the feedback rates of Eq. 4 say how the network is run, not what it is: they may change
+    rates = dataclasses.replace(config, model=dataclasses.replace(config.model, mtrnn=dataclasses.replace(
+        config.model.mtrnn, feedback_rate_train=0.5, feedback_rate_generation=0.5)),
+        train=dataclasses.replace(config.train, mtrnn_epochs=2))
+    assert train_model(tiny_trained.sequences, rates, tmp_path / "rates",
+                       start_from=start).config.model.mtrnn.feedback_rate_train == 0.5
 
 
 def test_the_learning_rate_anneals_from_the_first_epoch_to_the_last() -> None:

@@ -16,7 +16,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,7 @@ from ..errors import ToolsenseError
 from .cae import CAE, encode_frames, images_to_tensor, reconstruction_loss
 from .checkpoint import (MODEL_JSON, ModelFormatError, atomic_save_tensors,
                                         load_model, read_tensors, save_model)
-from .config import ModelConfig, RunConfig, TrainConfig
+from .config import ModelConfig, MTRNNConfig, RunConfig, TrainConfig
 from .mtrnn import MTRNN
 from .normalize import IONormalizer
 from .sequences import SequenceArrays, SequenceFormatError
@@ -127,9 +127,18 @@ def _check_start(start_from: TrainedModel, config: RunConfig, fingerprint: str) 
     where = f"{Path(start_from.source) / MODEL_JSON}" if start_from.source else "start model"
     if start_from.data_fingerprint != fingerprint:
         raise TrainingStateError(f"{where}: field 'training_data.fingerprint': it was trained on other data")
-    if start_from.config.model != config.model:
+    if _without_feedback_rates(start_from.config.model) != _without_feedback_rates(config.model):
         raise TrainingStateError(f"{where}: field 'config.model': its architecture, modalities or "
                                  "motor source differ from this run's")
+
+
+def _without_feedback_rates(model: ModelConfig) -> ModelConfig:
+    """The model configuration less Eq. 4's feedback rates, which a continued training may change:
+    they say how the network is run, not what it is."""
+    defaults = MTRNNConfig()
+    return replace(model, mtrnn=replace(model.mtrnn, feedback_rate_train=defaults.feedback_rate_train,
+                                        feedback_rate_perception=defaults.feedback_rate_perception,
+                                        feedback_rate_generation=defaults.feedback_rate_generation))
 
 
 def _start_digest(start_from: TrainedModel) -> str:
