@@ -42,8 +42,20 @@ app = typer.Typer(cls=_OneLineErrors, add_completion=False, no_args_is_help=True
                   help="Active perception for tool use.")
 
 
+def _show_version(value: bool) -> None:
+    """``--version``: the installed package's version, read from its metadata so it cannot drift."""
+    if value:
+        from importlib.metadata import version
+
+        typer.echo(f"toolsense {version('toolsense')}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_show_version, is_eager=True,
+                                 help="print the version and exit"),
+) -> None:
     """toolsense: stir, perceive, choose a tool, serve."""
 
 
