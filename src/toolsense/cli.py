@@ -65,11 +65,20 @@ def ingredients(ingredients_file: Optional[Path] = typer.Option(None, "--ingredi
     from .world.ingredients import default_catalogue
 
     catalogue = default_catalogue(ingredients_file)
+    rows = [("name", "kind", "trained", "tool", "amounts")]
     for ingredient in catalogue:
         amounts = ", ".join(f"{a:g}" for a in ingredient.amounts)
-        trained = "trained" if ingredient.trained else "untrained"
-        typer.echo(f"{ingredient.name:14s} {ingredient.kind.value:8s} {trained:9s} {ingredient.best_tool:6s} "
-                   f"amounts [{amounts}] {ingredient.kind.amount_unit}")
+        rows.append((ingredient.name, ingredient.kind.value, "trained" if ingredient.trained else "untrained",
+                     ingredient.best_tool, f"[{amounts}] {ingredient.kind.amount_unit}"))
+    for line in _table(rows):
+        typer.echo(line)
+
+
+def _table(rows: list[tuple[str, ...]]) -> list[str]:
+    """``rows`` as lines of left-aligned columns, each as wide as its longest cell, so a long
+    ingredient name from a user's file cannot push the other columns out of line."""
+    widths = [max(len(row[column]) for row in rows) for column in range(len(rows[0]))]
+    return ["  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows]
 
 
 def _output_folder(folder: Path) -> Path:
