@@ -40,3 +40,34 @@ def test_ingredients_has_a_header_and_columns_as_wide_as_the_longest_name(tmp_pa
         for line in lines[1:]:
             assert line[column - 1] == " " and line[column] != " ", (header, line)
     assert dumpling.split()[-5:] == ["block", "untrained", "turner", "[1]", "blocks"]
+
+
+RICE = '''[[ingredient]]
+name = "rice"
+kind = "granular"
+bulk_density = 0.8
+friction = 0.5
+color = [1.0, 1.0, 1.0]
+particle_radius = 0.008
+amounts = [600]
+'''
+
+
+def test_a_user_file_that_redefines_a_catalogue_name_is_warned_about_in_one_line(tmp_path):
+    from toolsense.world.ingredients import replaced_names
+
+    own = tmp_path / "own.toml"
+    own.write_text(RICE + "\n" + DUMPLING)
+    assert replaced_names(own) == ["rice"]
+    result = CliRunner().invoke(app, ["ingredients", "--ingredients", str(own)])
+    assert result.exit_code == 0, result.output
+    assert result.stderr.splitlines() == [f"warning: {own}: ingredient 'rice' replaces the catalogue's entry of that name"]
+    rice = next(line for line in result.stdout.splitlines() if line.startswith("rice "))
+    assert rice.split()[1:3] == ["granular", "untrained"] and "warning" not in result.stdout
+
+
+def test_a_user_file_of_new_names_only_gets_no_warning(tmp_path):
+    own = tmp_path / "own.toml"
+    own.write_text(DUMPLING)
+    result = CliRunner().invoke(app, ["ingredients", "--ingredients", str(own)])
+    assert result.exit_code == 0 and result.stderr == ""

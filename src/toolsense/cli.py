@@ -64,7 +64,7 @@ def ingredients(ingredients_file: Optional[Path] = typer.Option(None, "--ingredi
     """List the ingredient catalogue (plus a user file) with the right tool for each."""
     from .world.ingredients import default_catalogue
 
-    catalogue = default_catalogue(ingredients_file)
+    catalogue = default_catalogue(_ingredient_file(ingredients_file))
     rows = [("name", "kind", "trained", "tool", "amounts")]
     for ingredient in catalogue:
         amounts = ", ".join(f"{a:g}" for a in ingredient.amounts)
@@ -94,6 +94,19 @@ def _output_folder(folder: Path) -> Path:
     return folder
 
 
+def _ingredient_file(path: Optional[Path]) -> Optional[str]:
+    """``--ingredients``, as the path the library takes, after one warning line per catalogue
+    entry it replaces: a replaced trained ingredient silently turning untrained would surprise."""
+    if path is None:
+        return None
+    from .messages import shown
+    from .world.ingredients import replaced_names
+
+    for name in replaced_names(path):
+        typer.echo(f"warning: {path}: ingredient {shown(name)} replaces the catalogue's entry of that name", err=True)
+    return str(path)
+
+
 def _warn_unservable(ingredient, amount: float) -> None:
     """A one-line warning for an amount no tool can serve from this pot (the trial still runs)."""
     from .world.ingredients import serving_warning
@@ -118,7 +131,7 @@ def stir(
     from .world import Kitchen, default_catalogue, world_preset
     from .world.ingredients import check_amount
 
-    catalogue = default_catalogue(ingredients_file)
+    catalogue = default_catalogue(_ingredient_file(ingredients_file))
     chosen = catalogue[ingredient]
     amount = chosen.amounts[-1] if amount is None else amount
     check_amount(chosen, amount)
@@ -187,7 +200,7 @@ def collect(
 
         settings = dataclasses.replace(settings, joint_error=joint_error,
                                        tracking=TrackingSettings(proportional=recovery_gain))
-    file = str(ingredients_file) if ingredients_file else None
+    file = _ingredient_file(ingredients_file)
     total = len(plan_specs(settings, file))
     _output_folder(out)
     start = time.perf_counter()
@@ -315,7 +328,7 @@ def run(
 
     _check_sensor_balance(sensor_balance)
     trained = load_model(model)
-    chosen = default_catalogue(ingredients_file)[ingredient]
+    chosen = default_catalogue(_ingredient_file(ingredients_file))[ingredient]
     amount = chosen.amounts[-1] if amount is None else amount
     check_amount(chosen, amount)
     config = world_preset(preset)
@@ -388,7 +401,7 @@ def evaluate(
 
     _check_sensor_balance(sensor_balance)
     chosen = _conditions(conditions)
-    file = str(ingredients_file) if ingredients_file else None
+    file = _ingredient_file(ingredients_file)
     world_preset(preset)
     load_model(model)  # refuse a bad model folder here, not in every worker
     specs = default_trials(trials, seeds, file)
@@ -447,7 +460,7 @@ def experiment_generalization(
         _fail(f"--preset: unknown {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
     chosen = _conditions(conditions)
     count = REPRODUCE_PRESETS[preset].seeds if seeds is None else seeds
-    file = str(ingredients_file) if ingredients_file else None
+    file = _ingredient_file(ingredients_file)
     load_model(model)
     specs = generalization_trials(count, file)
     _output_folder(out)
@@ -471,8 +484,7 @@ def experiment_latent(
 
     trained = load_model(model)
     _output_folder(out)
-    analysis = write_latent_experiment(trained, out, study, condition,
-                                       str(ingredients_file) if ingredients_file else None)
+    analysis = write_latent_experiment(trained, out, study, condition, _ingredient_file(ingredients_file))
     rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(analysis.contribution))
     seps = ", ".join(f"PC{i + 1} {v:.2f}" for i, v in enumerate(analysis.separability))
     typer.echo(f"contribution: {rates}")

@@ -366,3 +366,10 @@ def default_catalogue(extra: str | Path | None = None) -> Catalogue:
     text = resources.files("toolsense.world").joinpath("catalogue/ingredients.toml").read_text(encoding="utf-8")
     catalogue = parse_catalogue(text, "toolsense/world/catalogue/ingredients.toml")
     return catalogue.merged(load_catalogue(extra)) if extra is not None else catalogue
+
+
+def replaced_names(extra: str | Path) -> list[str]:
+    """The shipped catalogue's names that the user file ``extra`` redefines. Its entry wins in
+    ``default_catalogue(extra)``, trained or not as the file says, so a caller can tell the user."""
+    shipped = default_catalogue()
+    return [name for name in load_catalogue(extra).names() if name in shipped]
