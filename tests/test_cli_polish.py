@@ -71,3 +71,44 @@ def test_a_user_file_of_new_names_only_gets_no_warning(tmp_path):
     own.write_text(DUMPLING)
     result = CliRunner().invoke(app, ["ingredients", "--ingredients", str(own)])
     assert result.exit_code == 0 and result.stderr == ""
+
+
+def _traces(steps: int = 40) -> dict:
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    return {"joints": rng.normal(size=(steps, 7)), "force": rng.normal(size=(steps, 6)),
+            "tactile": rng.random((steps, 4)), "grip": np.full((steps, 1), 40.0)}
+
+
+def test_the_sensor_figure_names_every_trace_and_unit_and_keeps_the_grip_panel_thin(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from toolsense.data.media import plot_sensors, sensor_figure
+
+    fig = sensor_figure(_traces(), title="rice", phase_boundary=20)
+    try:
+        axes = fig.axes
+        labels = [axis.get_ylabel() for axis in axes]
+        assert labels == ["arm joints (rad)\ngripper (m)", "wrist force (N)", "wrist torque (N m)", "touch (N)",
+                          "grip (N)"]
+        legends = [[text.get_text() for text in axis.get_legend().get_texts()] if axis.get_legend() else []
+                   for axis in axes]
+        assert legends[0] == [f"joint {i}" for i in range(1, 7)] + ["gripper"]
+        assert legends[1] == legends[2] == ["x", "y", "z"]
+        assert legends[3] == ["left upper", "left lower", "right upper", "right lower"] and legends[4] == []
+        heights = [axis.get_position().height for axis in axes]
+        assert 0.07 < heights[-1] / sum(heights) < 0.13
+        assert axes[-1].get_xlabel() == "time (s)"
+    finally:
+        plt.close(fig)
+    png = plot_sensors(_traces(), tmp_path / "sensors.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_small_print_beside_the_camera_draws_at_every_size():
+    from toolsense.data.media import _traces_canvas
+
+    for height in (144, 288):
+        canvas, (left, right) = _traces_canvas(_traces(), height, int(height * 1.6), 10.0, 20, "rice")
+        assert canvas.shape[:2] == (height, int(height * 1.6)) and 0 < left < right < canvas.shape[1]
