@@ -579,6 +579,21 @@ def dataset_video(folder: Path, episode: str, out: Optional[Path] = typer.Option
     typer.echo(str(target))
 
 
+@dataset_app.command("export")
+def dataset_export(folder: Path, out: Path,
+                   export_format: str = typer.Option("lerobot", "--format",
+                                                     help="lerobot: LeRobot's dataset format v3.0")) -> None:
+    """Write every episode of a dataset in another library's format (OUT is replaced whole)."""
+    from .data.lerobot import export_lerobot
+
+    if export_format != "lerobot":
+        _fail(f"unknown format {export_format!r}; known: lerobot")
+    _output_folder(out.parent)
+    result = export_lerobot(folder, out)
+    typer.echo(f"{out}: {result.episodes} episodes, {result.frames} frames at {result.fps} fps "
+               f"(LeRobot dataset v3.0)")
+
+
 def main() -> None:
     app()
 
