@@ -112,3 +112,27 @@ def test_the_small_print_beside_the_camera_draws_at_every_size():
     for height in (144, 288):
         canvas, (left, right) = _traces_canvas(_traces(), height, int(height * 1.6), 10.0, 20, "rice")
         assert canvas.shape[:2] == (height, int(height * 1.6)) and 0 < left < right < canvas.shape[1]
+
+
+def test_reproduce_shows_its_steps_as_bars_and_plain_lines_without_a_terminal(tmp_path, monkeypatch):
+    import toolsense.experiments.reproduce as reproduce_module
+    from toolsense.model import ProgressEvent
+
+    def fake_reproduce(run_dir, preset_name, *, workers, with_ablation, progress, display):
+        with display.step("collect", 4) as advance:
+            advance("rice_300_rep0")
+        progress("collect: 1 recorded, 3 already there, 0 given up (0 s)")
+        with display.step("train", None):
+            display.training(ProgressEvent("mtrnn", 5, 5, 0.0123))
+        progress("train: 4 sequences (0 s)")
+        return run_dir / "report.md"
+
+    monkeypatch.setattr(reproduce_module, "reproduce", fake_reproduce)
+    result = CliRunner().invoke(app, ["reproduce", "--preset", "smoke", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert "\x1b" not in result.output  # no terminal: no cursor movements, no colours
+    assert lines[:2] == ["collect: 1 recorded, 3 already there, 0 given up (0 s)", "train: 4 sequences (0 s)"]
+    bars = {line.split()[0]: line for line in lines[2:-1]}
+    assert "4/4" in bars["collect"] and "1/1" in bars["train"] and "loss 0.0123" in bars["mtrnn"]
+    assert lines[-1] == f"report: {tmp_path / 'report.md'}"

@@ -7,12 +7,16 @@ import math
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator, Optional
+from typing import TYPE_CHECKING, Callable, Iterator, Optional
 
 import typer
 from typer.core import TyperGroup
 
 from .errors import ToolsenseError
+
+if TYPE_CHECKING:
+    from .experiments.reproduce import StepDisplay
+    from .model import ProgressEvent
 
 
 def _fail(message: str) -> None:
@@ -431,8 +435,41 @@ def reproduce(
     if preset not in REPRODUCE_PRESETS:
         _fail(f"unknown preset {preset!r}; known: {', '.join(REPRODUCE_PRESETS)}")
     _output_folder(out)
-    report = run_reproduce(out, preset, workers=workers, with_ablation=with_ablation, progress=typer.echo)
+    with _step_progress() as (line, display):
+        report = run_reproduce(out, preset, workers=workers, with_ablation=with_ablation, progress=line,
+                               display=display)
     typer.echo(f"report: {report}")
+
+
+@contextmanager
+def _step_progress() -> Iterator[tuple[Callable[[str], None], StepDisplay]]:
+    """A rich bar per step of a long run (the training's per stage, with its loss), and a callback
+    that prints a finished step's line above them; without a terminal the lines come as they are
+    and the bars once, as they ended."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .experiments.reproduce import StepDisplay
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[loss]}"), TimeElapsedColumn()) as bars:
+        stages: dict[str, int] = {}
+
+        @contextmanager
+        def step(name: str, total: Optional[int]) -> Iterator[Callable[[str], None]]:
+            task = bars.add_task(name, total=total, loss="")
+            yield lambda item: bars.advance(task)
+            bars.update(task, total=total or 1, completed=total or 1)  # what was done before counts too
+
+        def training(event: ProgressEvent) -> None:
+            if event.stage not in stages:
+                stages[event.stage] = bars.add_task(f"  {event.stage}", total=event.total, loss="")
+            bars.update(stages[event.stage], completed=event.completed,
+                        loss="" if event.loss is None else f"loss {event.loss:.3g}")
+
+        def line(text: str) -> None:
+            bars.console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+        yield line, StepDisplay(step=step, training=training)
 
 
 experiment_app = typer.Typer(no_args_is_help=True, help="The paper's experiments.")

@@ -4,6 +4,7 @@ a rerun finds everything done and rebuilds the same report."""
 from __future__ import annotations
 
 import json
+import re
 
 from typer.testing import CliRunner
 
@@ -15,6 +16,10 @@ def test_reproduce_runs_every_step_and_a_rerun_changes_nothing(tmp_path):
     runner = CliRunner()
     first = runner.invoke(app, ["reproduce", "--preset", "smoke", "--out", str(tmp_path), "--workers", "2"])
     assert first.exit_code == 0, first.output
+    for step in ("collect", "train", "study of trained ingredients", "study of untrained ingredients", "shown trials",
+                 "latent space", "report"):  # each step's bar, drawn once at the end without a terminal
+        assert re.search(rf"(?m)^{step} .* \d+/\d+ ", first.output), step
+    assert re.search(r"(?m)^collect .* 4/4 ", first.output) and "latent space: PCA of Cs(0)" in first.output
     assert len(list((tmp_path / "data").glob("*.h5"))) == 4
     assert (tmp_path / "model" / "weights.safetensors").exists()
     summary = json.loads((tmp_path / "eval_trained" / "summary.json").read_text())

@@ -12,15 +12,16 @@ The modality ablation (one more model per input set, four more trainings) is opt
 from __future__ import annotations
 
 import time
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 from ..model import load_model
 from ..model.config import preset as model_preset
-from ..model.training import train_model
-from .ablation import ablation
-from .collect import COLLECT_PRESETS, collect
+from ..model.training import ProgressCallback, train_model
+from .ablation import INPUT_SETS, ablation
+from .collect import COLLECT_PRESETS, collect, plan_specs
 from .datasets import load_sequences
 from .evaluate import EvaluateSettings, default_trials, evaluate
 from .latent import write_latent_experiment
@@ -53,8 +54,27 @@ REPRODUCE_PRESETS = {
 }
 
 
+@contextmanager
+def _unseen_step(name: str, total: int | None) -> Iterator[Callable[[str], None]]:
+    yield lambda item: None
+
+
+@dataclass(frozen=True)
+class StepDisplay:
+    """How a run shows its steps while they go, beside the line ``progress`` gets when one ends
+    (the command line: a rich bar per step); the default shows nothing.
+
+    ``step(name, total)`` is entered for the length of a step of ``total`` units (None: not
+    counted) and yields the callback that ticks one unit off, with its name; ``training`` gets the
+    training's events (see ``train_model``).
+    """
+
+    step: Callable[[str, int | None], AbstractContextManager[Callable[[str], None]]] = _unseen_step
+    training: ProgressCallback | None = None
+
+
 def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_ablation: bool = False,
-              progress: Callable[[str], None] = lambda line: None) -> Path:
+              progress: Callable[[str], None] = lambda line: None, display: StepDisplay = StepDisplay()) -> Path:
     """Run (or finish) the study of ``preset_name`` in ``run_dir``; returns the report's path."""
     if preset_name not in REPRODUCE_PRESETS:
         raise ValueError(f"unknown reproduce preset {preset_name!r}; known: {', '.join(REPRODUCE_PRESETS)}")
@@ -65,16 +85,18 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
     trained_study, untrained_study = run_dir / "eval_trained", run_dir / "eval_untrained"
 
     tick = time.perf_counter()
-    report = collect(data, COLLECT_PRESETS[chosen.collect], workers=workers)
+    with display.step("collect", len(plan_specs(COLLECT_PRESETS[chosen.collect]))) as advance:
+        report = collect(data, COLLECT_PRESETS[chosen.collect], workers=workers, progress=advance)
     progress(f"collect: {report.kept} recorded, {report.skipped} already there, {len(report.failed)} given up "
              f"({time.perf_counter() - tick:.0f} s)")
 
     tick = time.perf_counter()
     config = model_preset(chosen.model)
     cae = config.model.cae
-    sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
-                               config.model.motor_space)
-    train_model(sequences, config, model_dir)
+    with display.step("train", None):
+        sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
+                                   config.model.motor_space)
+        train_model(sequences, config, model_dir, progress=display.training)
     progress(f"train: {len(sequences)} sequences ({time.perf_counter() - tick:.0f} s)")
 
     settings = EvaluateSettings(world_preset=chosen.world)
@@ -82,26 +104,35 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
     for name, study, trials, conditions in (("trained", trained_study, chosen.trained, ("fast", "mean", "demonstrator")),
                                             ("untrained", untrained_study, chosen.untrained, ("fast", "demonstrator"))):
         tick = time.perf_counter()
-        evaluate(model_dir, study, default_trials(trials, chosen.seeds), conditions, workers=workers, settings=settings)
+        specs = default_trials(trials, chosen.seeds)
+        with display.step(f"study of {name} ingredients", len(specs) * len(conditions)) as advance:
+            evaluate(model_dir, study, specs, conditions, workers=workers, settings=settings, progress=advance)
         progress(f"study of {name} ingredients ({time.perf_counter() - tick:.0f} s)")
 
     studies = None
     if with_ablation:
         tick = time.perf_counter()
-        studies = ablation(data, run_dir / "ablation", default_trials(chosen.trained, chosen.seeds),
-                           model_preset_name=chosen.model, workers=workers, settings=settings,
-                           trained={"image,force,tactile": model_dir}, studies={"image,force,tactile": trained_study},
-                           progress=progress)
+        with display.step("modality ablation", len(INPUT_SETS)) as advance:
+            studies = ablation(data, run_dir / "ablation", default_trials(chosen.trained, chosen.seeds),
+                               model_preset_name=chosen.model, workers=workers, settings=settings,
+                               trained={"image,force,tactile": model_dir},
+                               studies={"image,force,tactile": trained_study},
+                               progress=lambda line: (progress(line), advance(line)))
         progress(f"modality ablation ({time.perf_counter() - tick:.0f} s)")
 
     tick = time.perf_counter()
-    write_showcase(model_dir, run_dir / "showcase", chosen.showcase)
+    with display.step("shown trials", None):
+        write_showcase(model_dir, run_dir / "showcase", chosen.showcase)
     progress(f"shown trials: latent search, generated motion, videos ({time.perf_counter() - tick:.0f} s)")
-    write_latent_experiment(load_model(model_dir), run_dir / "latent", untrained_study)
+    tick = time.perf_counter()
+    with display.step("latent space", None):
+        write_latent_experiment(load_model(model_dir), run_dir / "latent", untrained_study)
+    progress(f"latent space: PCA of Cs(0) ({time.perf_counter() - tick:.0f} s)")
     header = [f"Preset `{preset_name}`: collect `{chosen.collect}`, model `{chosen.model}`, world `{chosen.world}`, "
               f"{chosen.seeds} seed(s) per ingredient and amount. Training set: {len(sequences)} demonstrations "
               f"in `data/` (`collect.json` lists seeds and retries); model in `model/`."]
     if not with_ablation:
         header.append("The modality ablation was not run (`--with-ablation`).")
-    return write_report(run_dir, {"trained ingredients": trained_study, "untrained ingredients": untrained_study},
-                        run_dir / "latent", header, ablation=studies, showcase_dir=run_dir / "showcase")
+    with display.step("report", None):
+        return write_report(run_dir, {"trained ingredients": trained_study, "untrained ingredients": untrained_study},
+                            run_dir / "latent", header, ablation=studies, showcase_dir=run_dir / "showcase")
