@@ -14,3 +14,20 @@ if _os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
     _os.environ.setdefault("PYOPENGL_PLATFORM", _os.environ["MUJOCO_GL"])
 
 __version__ = "0.1.0"
+
+ENV_ID = "toolsense/Kitchen-v0"
+EPISODE_STEPS = 434
+"""The default world's episode length, stir_steps + motion_steps (142 + 292, ``world.WorldConfig``):
+the registered spec's ``max_episode_steps``; ``gym.make(ENV_ID, max_episode_steps=n)`` for other worlds."""
+
+
+def _register_environment() -> None:
+    """Make ``gym.make(ENV_ID)`` work right after ``import toolsense``: registering names the entry
+    point as a string, so neither MuJoCo nor torch is imported until an environment is made."""
+    import gymnasium
+
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="toolsense.world.env:KitchenEnv", max_episode_steps=EPISODE_STEPS)
+
+
+_register_environment()

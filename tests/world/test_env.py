@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import toolsense.world  # noqa: F401  (registers the id)
-from toolsense.world import ENV_ID
+import toolsense
+from toolsense.world import ENV_ID, WorldConfig
 
 
 @pytest.fixture()
@@ -67,3 +72,38 @@ def test_random_actions_move_the_arm_no_faster_than_its_servos(env):
             after = unwrapped.kitchen.command
             assert np.abs(after[:6] - before[:6]).max() <= reach + 1e-9
             before = after
+
+
+def test_import_toolsense_alone_registers_the_id_without_importing_torch():
+    code = ("import json, sys, gymnasium as gym, toolsense\n"
+            "env = gym.make('toolsense/Kitchen-v0', preset='tiny')\n"
+            "obs, info = env.reset(seed=0)\n"
+            "print(json.dumps([env.spec.max_episode_steps, list(obs['image'].shape), 'torch' in sys.modules]))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.splitlines()[-1]) == [434, [48, 64, 3], False]
+
+
+def test_the_spec_limits_an_episode_to_the_default_worlds_length():
+    assert gym.spec(ENV_ID).max_episode_steps == WorldConfig().episode_steps == toolsense.EPISODE_STEPS == 434
+    assert toolsense.ENV_ID == ENV_ID
+
+
+@pytest.mark.filterwarnings("ignore:.*render_mode")
+def test_render_modes_follow_gymnasium():
+    plain = gym.make(ENV_ID, preset="tiny")
+    assert plain.unwrapped.render_mode is None and plain.metadata["render_modes"] == ["rgb_array"]
+    assert plain.metadata["render_fps"] == 10
+    plain.reset(seed=1)
+    assert plain.unwrapped.render() is None  # no render mode: the observation carries the image
+    plain.close()
+    rgb = gym.make(ENV_ID, preset="tiny", render_mode="rgb_array")
+    obs, _ = rgb.reset(seed=1)
+    frame = rgb.render()
+    assert frame.dtype == np.uint8 and frame.shape == (48, 64, 3) and np.array_equal(frame, obs["image"])
+    obs, *_ = rgb.step(rgb.unwrapped.stir_action(0))
+    assert np.array_equal(rgb.render(), obs["image"])  # the head camera's latest frame
+    rgb.close()
+    with pytest.raises(ValueError, match="unknown render_mode 'ansi'"):
+        gym.make(ENV_ID, preset="tiny", render_mode="ansi")

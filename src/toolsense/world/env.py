@@ -30,19 +30,26 @@ class KitchenEnv(gym.Env):
     """Observations: ``image`` (H, W, 3) uint8, ``joints`` (7), ``grip`` (1), ``force`` (6),
     ``tactile`` (4). Action (8): 6 arm joint targets (rad), gripper opening (m), grip strength (N).
     ``reset(options={"ingredient": name, "amount": ml_or_blocks})``.
+
+    ``render_mode`` follows Gymnasium: None (the default) renders nothing beyond the observation's
+    image; "rgb_array" makes ``render()`` return the head camera's last frame.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, preset: str = "quick", config: WorldConfig | None = None,
-                 ingredients_file: str | Path | None = None, render_mode: str | None = "rgb_array",
+                 ingredients_file: str | Path | None = None, render_mode: str | None = None,
                  default_ingredient: str = "rice", default_amount: float = 600.0) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; known: None, "
+                             f"{', '.join(map(repr, self.metadata['render_modes']))}")
         self.config = config if config is not None else world_preset(preset)
         if not self.config.render:
             self.config = self.config.replace(render=True)  # the observation includes the image
         self.catalogue: Catalogue = default_catalogue(ingredients_file)
         self.layout = KitchenLayout()
         self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": self.config.control_hz}  # frames come at the control rate
         self.default_ingredient = default_ingredient
         self.default_amount = default_amount
         self._kitchens: dict[tuple[str, float], Kitchen] = {}
@@ -141,10 +148,11 @@ class KitchenEnv(gym.Env):
             info["stages"] = self._monitor.verdict().to_dict()
         return self._obs(self._last), 0.0, False, truncated, info
 
-    def render(self):
-        if self._last is None:
+    def render(self) -> np.ndarray | None:
+        """The head camera's last frame, (H, W, 3) uint8, in render mode "rgb_array"; None without one."""
+        if self.render_mode is None or self._last is None:
             return None
-        return self._last.image
+        return self._last.image.copy()
 
     def close(self) -> None:
         for kitchen in self._kitchens.values():
