@@ -48,7 +48,7 @@ from toolsense.world.ingredients import random_ingredients  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
 from toolsense.control.demonstrator import expected_load_g  # noqa: E402
 from toolsense.control.tracking import BLIND, TrackingSettings, smooth_joint_error  # noqa: E402
-from toolsense.world.scripted import ScoopSettings, SlideSettings  # noqa: E402
+from toolsense.control.scripted import ScoopSettings, SlideSettings  # noqa: E402
 from overrides import layout_from, scoop_settings, slide_settings, world_from  # noqa: E402
 
 

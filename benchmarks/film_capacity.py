@@ -9,7 +9,7 @@ area), and the most the cup's interior holds below that depth over every tilt of
 upright to on its side at which its rim dips below the surface, with its lowest point on the
 pot's bottom: an upper bound for one scoop of a real liquid (the film's fall as the cup draws
 from it is ignored). The geometry is the kitchen's
-(``world/scene.py``: the cup a frustum of ``LADLE_CUP_RADIUS``, ``LADLE_CUP_DEPTH`` and
+(``world/tools.py``: the cup a frustum of ``LADLE_CUP_RADIUS``, ``LADLE_CUP_DEPTH`` and
 ``LADLE_FLARE``; ``KitchenLayout.pot_radius``). The simulated liquids are frictionless parcels
 that a sweep can heap against the wall, so they may beat this bound; the judge's bar is more
 than 50 ml.
@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-from toolsense.world.scene import LADLE_CUP_DEPTH, LADLE_CUP_RADIUS, LADLE_FLARE, KitchenLayout
+from toolsense.world.layout import KitchenLayout
+from toolsense.world.tools import LADLE_CUP_DEPTH, LADLE_CUP_RADIUS, LADLE_FLARE
 
 RIM_RADIUS = LADLE_CUP_RADIUS + LADLE_CUP_DEPTH * math.tan(LADLE_FLARE)  # the flared walls' top
 

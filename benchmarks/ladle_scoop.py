@@ -27,8 +27,8 @@ import numpy as np  # noqa: E402
 
 import toolsense  # noqa: E402,F401
 from toolsense.control.demonstrator import Demonstrator, demonstration_trial  # noqa: E402
-from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
-from toolsense.world.scene import working_end_outline  # noqa: E402
+from toolsense.world import Kitchen, KitchenTruth, default_catalogue, world_preset  # noqa: E402
+from toolsense.world.tools import working_end_outline  # noqa: E402
 from overrides import layout_from, scoop_settings  # noqa: E402
 
 HARDEST = "rice:300,dog food:300,milk:300,soy sauce:300,rice:600,coffee beans:600"
@@ -74,7 +74,7 @@ def trace(name: str, amount: float, seed: int, scoop_text: str, scale: float, la
         origin, rotation = kitchen.tool_pose("ladle")
         points = origin + outline @ rotation.T
         lowest = points[np.argmin(points[:, 2])]
-        in_cup = kitchen.ground_truth().location_counts["ladle"]
+        in_cup = KitchenTruth(kitchen).ground_truth().location_counts["ladle"]
         print(f"step {step:3d}: lowest point {1000 * (lowest[2] - kitchen.layout.pot_bottom_z):6.1f} mm above the "
               f"bottom, {1000 * (lowest[1] - centre_y):6.1f} mm along the sweep; {in_cup} parcels in the cup")
 

@@ -9,8 +9,8 @@ import json
 import math
 
 from toolsense.world import WorldConfig, world_preset
-from toolsense.world.scene import KitchenLayout
-from toolsense.world.scripted import ScoopSettings, SlideSettings
+from toolsense.world.layout import KitchenLayout
+from toolsense.control.scripted import ScoopSettings, SlideSettings
 
 
 def scoop_settings(text: str) -> ScoopSettings:

@@ -23,7 +23,7 @@ from toolsense.experiments.datasets import load_sequences
 from toolsense.model import load_model
 from toolsense.model.mtrnn import mix_feedback
 from toolsense.perception import SearchSettings, search_latent
-from toolsense.world.scene import KitchenLayout
+from toolsense.world.layout import KitchenLayout
 from toolsense.data.episodes import list_episodes, read_episode
 
 

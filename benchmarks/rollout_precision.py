@@ -26,7 +26,7 @@ from toolsense.data.episodes import list_episodes, read_episode
 from toolsense.experiments.datasets import load_sequences
 from toolsense.model import load_model
 from toolsense.world.kinematics import ArmIK, Pose, held_tool_point, pose_from_vector
-from toolsense.world.scene import KitchenLayout
+from toolsense.world.layout import KitchenLayout
 
 
 def grip_poses(ik: ArmIK, motor: np.ndarray, motor_space: str) -> list[Pose]:

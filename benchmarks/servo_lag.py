@@ -18,7 +18,7 @@ import numpy as np
 import toolsense  # noqa: F401
 from toolsense.data.episodes import list_episodes, read_episode
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import KitchenLayout
+from toolsense.world.layout import KitchenLayout
 
 
 def main() -> None:

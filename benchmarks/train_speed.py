@@ -21,7 +21,7 @@ from collections.abc import Callable
 import torch
 
 from toolsense.model.cae import CAE, reconstruction_loss
-from toolsense.model.config import preset
+from toolsense.model.presets import preset
 from toolsense.model.mtrnn import MTRNN, sequence_losses_eager
 
 SEQUENCES, STEPS = 48, 434

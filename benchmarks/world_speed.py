@@ -21,7 +21,7 @@ os.environ.setdefault("LP_NUM_THREADS", "1")  # llvmpipe: one rendering thread =
 import numpy as np  # noqa: E402
 
 import toolsense  # noqa: E402,F401
-from toolsense.world import Kitchen, default_catalogue, world_preset  # noqa: E402
+from toolsense.world import Kitchen, KitchenTruth, default_catalogue, world_preset  # noqa: E402
 from toolsense.control.demonstrator import Demonstrator  # noqa: E402
 
 CASES = (("rice", 600.0), ("milk", 600.0), ("bread", 2.0))
@@ -43,7 +43,7 @@ def episode(kitchen: Kitchen, demonstrator: Demonstrator, seed: int) -> dict[str
     simulated = kitchen.config.episode_steps / kitchen.config.control_hz
     return {"wall": wall, "rtf": simulated / wall, "reset": reset_s, "planning": planning_s,
             "physics": timings.physics, "sensors": timings.sensors, "render": timings.render,
-            "bowl": kitchen.ground_truth().amount("bowl")}
+            "bowl": KitchenTruth(kitchen).ground_truth().amount("bowl")}
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ import toolsense  # noqa: F401
 from toolsense.data.episodes import write_episode
 from toolsense.data.recording import record_episode
 from toolsense.experiments.datasets import load_sequences
-from toolsense.model.config import preset
+from toolsense.model.presets import preset
 from toolsense.model.trained import TrainedModel
 from toolsense.model.training import train_model
 from toolsense.world import Kitchen, WorldConfig, default_catalogue, world_preset

@@ -257,7 +257,8 @@ def train(
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
     from .experiments.datasets import load_sequences
     from .model import load_model, rich_progress
-    from .model.config import Modalities, parse_names, preset as model_preset, with_image_encoder
+    from .model.config import Modalities, parse_names
+    from .model.presets import preset as model_preset, with_image_encoder
 
     import dataclasses
 
@@ -328,7 +329,7 @@ def run(
     from .perception import SearchSettings
     from .world import Kitchen, default_catalogue, world_preset
     from .world.ingredients import check_amount
-    from .world.scene import LEVEL_TILT
+    from .world.tools import LEVEL_TILT
 
     _check_sensor_balance(sensor_balance)
     trained = load_model(model)

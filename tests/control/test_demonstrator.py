@@ -51,7 +51,7 @@ def test_choices_follow_the_ingredient(catalogue, world):
 
 
 def test_the_lip_skims_a_deep_bed_lower_when_it_is_light(catalogue, world):
-    from toolsense.world.scripted import ScoopSettings
+    from toolsense.control.scripted import ScoopSettings
     scoop = ScoopSettings()
     assert scoop.press_for(300, 0.85) == scoop.press > 0  # a shallow bed: pressed onto the bottom
     assert scoop.press_for(600, 0.85) == scoop.deep_press < scoop.light_press < 0  # skimmed above it
@@ -64,7 +64,7 @@ def test_the_lip_skims_a_deep_bed_lower_when_it_is_light(catalogue, world):
 
 def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, world):
     from toolsense.control.demonstrator import block_slide
-    from toolsense.world.scripted import SlideSettings
+    from toolsense.control.scripted import SlideSettings
 
     bread = Kitchen(catalogue["bread"], 1, world)
     bread.perception_part(3)

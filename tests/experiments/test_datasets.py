@@ -12,8 +12,9 @@ from toolsense.data.recording import record_episode
 from toolsense.experiments.datasets import load_sequences, work_in_pot
 from toolsense.world import Kitchen, default_catalogue, world_preset
 from toolsense.world.kinematics import ArmIK, Pose, pose_vector
-from toolsense.world.scene import LEVEL_TILT, KitchenLayout
-from toolsense.world.scripted import ladle_scoop
+from toolsense.world.layout import KitchenLayout
+from toolsense.world.tools import LEVEL_TILT
+from toolsense.control.scripted import ladle_scoop
 
 
 def test_the_motor_values_follow_the_motor_source(tmp_path):

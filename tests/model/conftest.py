@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from synthetic_sequences import two_families
-from toolsense.model.config import preset
+from toolsense.model.presets import preset
 from toolsense.model.sequences import SequenceArrays
 from toolsense.model.trained import TrainedModel
 from toolsense.model.training import train_model

@@ -8,7 +8,8 @@ import torch
 from torch import nn
 
 from toolsense.model.cae import CAE, encode_frames, images_to_tensor, reconstruction_loss
-from toolsense.model.config import CAEConfig, preset
+from toolsense.model.config import CAEConfig
+from toolsense.model.presets import preset
 
 # Table I as (width, height, channels) -> torch's (channels, height, width); FC layers by size.
 TABLE_I = [

@@ -7,10 +7,9 @@ import json
 
 import pytest
 
-from toolsense.model.config import (EXPERIMENT_2_INPUT_SETS, PRESET_NAMES, CAEConfig,
-                                    ConfigError, LATER_FIELDS, Modalities, ModelConfig, MTRNNConfig, RunConfig,
-                                    TrainConfig,
-                                    preset)
+from toolsense.model.config import (EXPERIMENT_2_INPUT_SETS, LATER_FIELDS, CAEConfig, ConfigError, Modalities,
+                                    ModelConfig, MTRNNConfig, RunConfig, TrainConfig)
+from toolsense.model.presets import PRESET_NAMES, preset
 
 
 @pytest.mark.parametrize("name", PRESET_NAMES)

@@ -9,7 +9,8 @@ import torch
 
 from toolsense.model.cae import CAE, reconstruction_loss
 from toolsense.model.checkpoint import load_model
-from toolsense.model.config import CAEConfig, ConfigError, preset, with_image_encoder
+from toolsense.model.config import CAEConfig, ConfigError
+from toolsense.model.presets import preset, with_image_encoder
 from toolsense.model.frames import images_to_tensor
 from toolsense.model.keypoints import gaussian_heatmaps, spatial_softmax_points
 from toolsense.model.training import train_model

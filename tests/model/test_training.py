@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from toolsense.model.checkpoint import load_model
-from toolsense.model.config import Modalities, preset
+from toolsense.model.config import Modalities
+from toolsense.model.presets import preset
 from toolsense.model.sequences import SequenceFormatError
 from toolsense.model.training import (ProgressEvent, TrainingStateError, annealed_learning_rate,
                                       focus_step_weights, input_noise_scale, motor_loss_weights,

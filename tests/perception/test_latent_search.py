@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from synthetic_sequences import two_families
-from toolsense.model.config import preset
+from toolsense.model.presets import preset
 from toolsense.model.training import train_model
 from toolsense.perception import SearchError, SearchSettings, search_latent, sensor_weights
 

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from refusals import (FUZZ, edited, garbage, json_text, json_values, loaded_or_refused,
                       refused, scalars)
 
-from toolsense.model.config import (PRESET_NAMES, CAEConfig, ConfigError, Modalities, MTRNNConfig,
-                                    RunConfig, TrainConfig, preset)
+from toolsense.model.config import CAEConfig, ConfigError, Modalities, MTRNNConfig, RunConfig, TrainConfig
+from toolsense.model.presets import PRESET_NAMES, preset
 from toolsense.world.config import WORLD_PRESETS, WorldConfig, WorldConfigError, world_preset
 
 WORLD_FIELDS = [f.name for f in dataclasses.fields(WorldConfig)]

@@ -24,7 +24,8 @@ from synthetic_sequences import two_families
 from toolsense.model.cae import CAE
 from toolsense.model.checkpoint import (CURVES_CSV, FORMAT_VERSION, LATENT_CODES, MODEL_JSON, WEIGHTS,
                                         ModelFormatError, load_model, save_model)
-from toolsense.model.config import EXPERIMENT_2_INPUT_SETS, Modalities, preset
+from toolsense.model.config import EXPERIMENT_2_INPUT_SETS, Modalities
+from toolsense.model.presets import preset
 from toolsense.model.mtrnn import MTRNN
 from toolsense.model.normalize import IONormalizer
 from toolsense.model.trained import TrainedModel, TrainingCurves, latent_codes_for

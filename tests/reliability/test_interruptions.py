@@ -32,7 +32,7 @@ TRAIN = [sys.executable, "-c", """
 import sys, dataclasses, torch
 torch.set_num_threads(1)
 from toolsense.experiments.datasets import load_sequences
-from toolsense.model.config import preset
+from toolsense.model.presets import preset
 from toolsense.model.training import train_model
 config = preset("tiny")
 config = dataclasses.replace(config, train=dataclasses.replace(config.train, mtrnn_epochs=2500, checkpoint_every_s=0.2))

@@ -8,7 +8,7 @@ import pytest
 
 import toolsense  # noqa: F401
 from toolsense.world import Kitchen, WorldConfigError, default_catalogue, world_preset
-from toolsense.world.scene import turner_blade_axes
+from toolsense.world.tools import turner_blade_axes
 
 
 def _deflection_under(kitchen: Kitchen, push: float) -> float:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from toolsense.world import Kitchen
+from toolsense.world import Kitchen, KitchenTruth
 from toolsense.world.judge import TrialMonitor
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import LEVEL_TILT
-from toolsense.world.scripted import Segment, grip_pose_for_tool, pick_from_rack, plan
+from toolsense.world.tools import LEVEL_TILT
+from toolsense.control.scripted import Segment, grip_pose_for_tool, pick_from_rack, plan
 
 from world_helpers import positions_in_ladle_cup
 
@@ -18,7 +18,7 @@ def _after_gap(catalogue, tiny, name: str, amount: float) -> tuple[Kitchen, ArmI
     kitchen.reset(seed=0)
     kitchen.step(kitchen.stir_action(0))
     kitchen.remove_spatula()
-    return kitchen, ArmIK(kitchen.layout), TrialMonitor(kitchen)
+    return kitchen, ArmIK(kitchen.layout), TrialMonitor(KitchenTruth(kitchen))
 
 
 def _run(kitchen: Kitchen, ik: ArmIK, monitor: TrialMonitor, segments: list[Segment]) -> None:
@@ -87,7 +87,7 @@ class _ScriptedWorld:
     the tests above stage the same situations in the simulator."""
 
     def __init__(self, catalogue, name: str, amount: float, script: list[dict]):
-        from toolsense.world.scene import KitchenLayout
+        from toolsense.world.layout import KitchenLayout
 
         self.ingredient = catalogue[name]
         self.amount = float(amount)
@@ -111,7 +111,7 @@ class _ScriptedWorld:
         return np.array([*lay.pot_center, lay.pot_bottom_z + height])
 
     def ground_truth(self):
-        from toolsense.world.kitchen import GroundTruth
+        from toolsense.world.truth import GroundTruth
 
         counts = dict(self._now.get("counts", {}))
         tool = self.ingredient.best_tool

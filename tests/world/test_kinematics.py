@@ -6,7 +6,8 @@ import numpy as np
 
 import toolsense  # noqa: F401
 from toolsense.world.kinematics import ArmIK, Pose, pose_from_vector, pose_vector
-from toolsense.world.scene import KitchenLayout, tilt_of, tool_rotation
+from toolsense.world.layout import KitchenLayout
+from toolsense.world.tools import tilt_of, tool_rotation
 
 
 def test_a_grip_pose_survives_the_round_trip_through_its_vector():

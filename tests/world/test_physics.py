@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 
 from toolsense.data.stirring import record_stirring
-from toolsense.world import Kitchen, WorldUnstableError
+from toolsense.world import Kitchen, KitchenTruth, WorldUnstableError
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import LADLE_CUP_RADIUS, LEVEL_TILT, TURNER_BLADE, turner_blade_axes, turner_blade_centre
+from toolsense.world.tools import (
+    LADLE_CUP_RADIUS, LEVEL_TILT, TURNER_BLADE, turner_blade_axes, turner_blade_centre,
+)
 from toolsense.world.kinematics import Pose
-from toolsense.world.scripted import Segment, ladle_scoop, pick_from_rack, plan
+from toolsense.control.scripted import Segment, ladle_scoop, pick_from_rack, plan
 
 from world_helpers import HEAVY_SHOT, pick_up_and_carry, positions_in_ladle_cup, run_hold
 
@@ -42,7 +44,7 @@ def test_stirring_keeps_every_particle_in_the_pot_and_the_spatula_in_hand(catalo
         assert record.in_pot_before == record.in_pot_after == kitchen.count
         for key, values in record.arrays.items():
             assert np.all(np.isfinite(values)), key
-        assert kitchen.held_tool() == "spatula"
+        assert KitchenTruth(kitchen).held_tool() == "spatula"
         assert record.arrays["tactile"][12:50].sum(axis=1).min() > 1.0  # the fingers feel the handle
         kitchen.close()
 
@@ -122,17 +124,17 @@ def test_a_weak_grip_slips_under_a_heavy_load_that_a_firm_grip_holds(tiny, grip,
     ik = ArmIK(kitchen.layout)
     carry = pick_up_and_carry(kitchen, ik, "ladle", grip)
     empty_twist = _grip_twist_deg(kitchen, "ladle")
-    assert kitchen.held_tool() == "ladle" and empty_twist < 10  # both grips hold the empty ladle
+    assert KitchenTruth(kitchen).held_tool() == "ladle" and empty_twist < 10  # both grips hold the empty ladle
     kitchen.set_ingredient_positions(positions_in_ladle_cup(kitchen, HEAVY_SHOT.particle_radius))
-    assert kitchen.ground_truth().location_counts["ladle"] >= kitchen.count - 1
+    assert KitchenTruth(kitchen).ground_truth().location_counts["ladle"] >= kitchen.count - 1
     run_hold(kitchen, ik, carry, 2.0)
     loaded_twist = _grip_twist_deg(kitchen, "ladle")
     if holds:
-        assert kitchen.held_tool() == "ladle" and loaded_twist < 8
+        assert KitchenTruth(kitchen).held_tool() == "ladle" and loaded_twist < 8
         assert abs(math.degrees(kitchen.tool_tilt("ladle") - LEVEL_TILT["ladle"])) < 3  # carried level
-        assert kitchen.ground_truth().location_counts["ladle"] == kitchen.count
+        assert KitchenTruth(kitchen).ground_truth().location_counts["ladle"] == kitchen.count
     else:
-        assert kitchen.held_tool() is None or loaded_twist - empty_twist > 10
+        assert KitchenTruth(kitchen).held_tool() is None or loaded_twist - empty_twist > 10
 
 
 def test_a_slotted_turner_cannot_carry_grains_but_carries_a_block(catalogue, tiny):
@@ -165,7 +167,7 @@ def test_a_slotted_turner_cannot_carry_grains_but_carries_a_block(catalogue, tin
         positions[:count] = origin + np.array(local) @ rotation.T
         kitchen.set_ingredient_positions(positions)
         run_hold(kitchen, ik, carry, 1.5)
-        truth = kitchen.ground_truth()
+        truth = KitchenTruth(kitchen).ground_truth()
         assert truth.held_tool == "turner"
         carried[name] = truth.location_counts["turner"] / count
     assert carried["rice"] == 0.0
@@ -191,8 +193,8 @@ def test_a_ladle_scoop_cannot_lift_a_block_larger_than_its_cup(catalogue, tiny):
     held, highest = 0, 0.0
     for action in plan(ik, kitchen.arm_angles, kitchen.command[6], kitchen.command[7], segments):
         kitchen.step(action)
-        held += kitchen.held_tool() == "ladle"
+        held += KitchenTruth(kitchen).held_tool() == "ladle"
         highest = max(highest, float(kitchen.ingredient_positions()[0, 2]) - lay.pot_bottom_z)
     assert held > 80  # the ladle was in hand through the sweep (the block may wrench it out as it turns)
     assert highest < 0.5 * lay.pot_height  # never lifted toward the rim
-    assert kitchen.ground_truth().location_counts["pot"] == 1
+    assert KitchenTruth(kitchen).ground_truth().location_counts["pot"] == 1

@@ -9,8 +9,8 @@ import numpy as np
 from toolsense.world import Kitchen
 from toolsense.world.ingredients import parse_catalogue
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.scene import LEVEL_TILT, LADLE_CUP_RADIUS, ladle_cup_frame
-from toolsense.world.scripted import Segment, grip_pose_for_tool, hold, pick_from_rack, plan
+from toolsense.world.tools import LADLE_CUP_RADIUS, LEVEL_TILT, ladle_cup_frame
+from toolsense.control.scripted import Segment, grip_pose_for_tool, hold, pick_from_rack, plan
 
 HEAVY_SHOT = parse_catalogue('''
 [[ingredient]]

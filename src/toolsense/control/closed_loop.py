@@ -36,12 +36,13 @@ from ..errors import ToolsenseError
 from ..model.mtrnn import mix_feedback
 from ..model.normalize import assemble_io
 from ..model.trained import TrainedModel
-from ..perception import SearchSettings, search_latent
+from ..perception import SearchResult, SearchSettings, search_latent
 from ..world.config import WorldConfig
 from ..world.judge import JudgeSettings, TrialMonitor
 from ..world.kinematics import ArmIK
 from ..world.kitchen import Kitchen, Observation
-from ..world.scene import KitchenLayout
+from ..world.layout import KitchenLayout
+from ..world.truth import KitchenTruth
 from .motor_space import joint_targets, motor_values
 
 
@@ -111,7 +112,7 @@ class ClosedLoop:
         self.model = model
         self.settings = settings
         config = model.config.model
-        self.layout = config.io_layout
+        self.io_layout = config.io_layout
         self.generation_rate = (settings.generation_feedback_rate if settings.generation_feedback_rate is not None
                                 else config.mtrnn.feedback_rate_generation)
         self.entry_rate = settings.entry_feedback_rate if settings.entry_feedback_rate is not None else self.generation_rate
@@ -154,7 +155,7 @@ class ClosedLoop:
         if self.model.config.model.modalities.image:
             images = fit_image_size(np.stack([o.image for o in observations]), self.cae.image_height, self.cae.image_width)
             blocks["image"] = self.model.encode_images(images)
-        return assemble_io(self.layout, self.model.normalizer, blocks)
+        return assemble_io(self.io_layout, self.model.normalizer, blocks)
 
     def action_from(self, prediction: torch.Tensor, previous_arm: np.ndarray) -> np.ndarray:
         """The robot command from the network's IO prediction: joints, opening, grip in data units.
@@ -175,76 +176,115 @@ class ClosedLoop:
         return np.concatenate([motor[:6], opening, grip[:1]])
 
     def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
+        """One trial: the five steps of this module's docstring."""
         self.check_world(kitchen.config)
-        config = kitchen.config
+        stirring, stirring_commands = self._stir(kitchen, seed)
+        observed = self.io_rows(stirring, stirring_commands)
+        search = search_latent(self.model, observed, self.settings.search)
+        kitchen.remove_spatula()  # the gap
+        motion = self._generate_motion(kitchen, search.slow_state, observed, keep_arrays)
+        return self._record(kitchen, seed, search, observed, stirring, motion)
+
+    def _stir(self, kitchen: Kitchen, seed: int) -> tuple[list[Observation], list[np.ndarray]]:
+        """Step 1: reset, stir, and keep what the robot sensed and the commands in force."""
         kitchen.reset(seed)
         self._closed = False
         self.use_layout(kitchen.layout)
-        stirring_commands: list[np.ndarray] = []
-        stirring = kitchen.stir(on_step=lambda _: stirring_commands.append(kitchen.command))
-        observed = self.io_rows(stirring, stirring_commands)
-        result = search_latent(self.model, observed, self.settings.search)
+        commands: list[np.ndarray] = []
+        stirring = kitchen.stir(on_step=lambda _: commands.append(kitchen.command))
+        return stirring, commands
+
+    def _enter_motion(self, slow_state: np.ndarray, observed: np.ndarray,
+                      stir_steps: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The network's state and first prediction at the motion's start: re-run from the Cs(0)
+        found over the stirring data at the entry feedback rate, as a training sequence flows."""
         mtrnn = self.model.mtrnn
-        device = self.model.device
         with torch.no_grad():
-            slow = torch.as_tensor(result.slow_state[None], dtype=torch.float32, device=device)
+            slow = torch.as_tensor(slow_state[None], dtype=torch.float32, device=self.model.device)
             internal = mtrnn.initial_state(slow)
-            rows = torch.as_tensor(observed, dtype=torch.float32, device=device)
+            rows = torch.as_tensor(observed, dtype=torch.float32, device=self.model.device)
             prediction = rows[:1]
-            for t in range(config.stir_steps):
+            for t in range(stir_steps):
                 io_input = rows[t:t + 1] if t == 0 else mix_feedback(prediction, rows[t:t + 1], self.entry_rate)
                 internal = mtrnn.step(internal, io_input)
                 prediction = mtrnn.prediction(internal)
-        kitchen.remove_spatula()
-        monitor = TrialMonitor(kitchen, self.settings.judge)
-        grips, images, commands = [], [], []
-        traces: dict[str, list[np.ndarray]] = {key: [] for key in ("joints", "grip", "force", "tactile")}
-        step_seconds = 0.0
-        working_tilts: list[float] = []
-        for _ in range(config.motion_steps):
+        return internal, prediction
+
+    def _generate_motion(self, kitchen: Kitchen, slow_state: np.ndarray, observed: np.ndarray,
+                         keep_arrays: bool) -> _Motion:
+        """Step 4, judged as it goes (step 5's monitor watches every step)."""
+        mtrnn, device = self.model.mtrnn, self.model.device
+        internal, prediction = self._enter_motion(slow_state, observed, kitchen.config.stir_steps)
+        motion = _Motion(TrialMonitor(KitchenTruth(kitchen), self.settings.judge), kept=keep_arrays)
+        for _ in range(kitchen.config.motion_steps):
             tick = time.perf_counter()
             action = self.action_from(prediction, kitchen.command[:6])
-            step_seconds += time.perf_counter() - tick
+            motion.seconds += time.perf_counter() - tick
             observation = kitchen.step(action)
-            monitor.observe()
-            grips.append(float(kitchen.command[7]))
-            held = monitor.held
+            motion.monitor.observe()
+            motion.grips.append(float(kitchen.command[7]))
+            held = motion.monitor.held
             if held is not None and kitchen.layout.inside_pot(kitchen.tool_working_point(held), above_rim=0.0)[0]:
-                working_tilts.append(math.degrees(kitchen.tool_tilt(held)))
+                motion.working_tilts.append(math.degrees(kitchen.tool_tilt(held)))
             tick = time.perf_counter()
             with torch.no_grad():
                 live = torch.as_tensor(self.io_rows([observation], [kitchen.command]), dtype=torch.float32, device=device)
                 internal = mtrnn.step(internal, mix_feedback(prediction, live, self.generation_rate))
                 prediction = mtrnn.prediction(internal)
-            step_seconds += time.perf_counter() - tick
-            if keep_arrays:
-                commands.append(kitchen.command)
-                images.append(observation.image)
-                for key in traces:
-                    traces[key].append(getattr(observation, key))
-        record = monitor.verdict()
-        nearest = self.model.latent_codes[result.nearest_training]
+            motion.seconds += time.perf_counter() - tick
+            if motion.kept:
+                motion.keep(observation, kitchen.command)
+        return motion
+
+    def _record(self, kitchen: Kitchen, seed: int, search: SearchResult, observed: np.ndarray,
+                stirring: list[Observation], motion: _Motion) -> TrialRecord:
+        """Step 5: the judge's verdict with what the search found and the motion cost."""
+        record = motion.monitor.verdict()
+        nearest = self.model.latent_codes[search.nearest_training]
         arrays: dict[str, np.ndarray] = {}
-        if keep_arrays:
-            arrays = {"image": np.stack([o.image for o in stirring] + images),
+        if motion.kept:
+            arrays = {"image": np.stack([o.image for o in stirring] + motion.images),
                       **{key: np.concatenate([np.stack([getattr(o, key) for o in stirring]), np.stack(v)])
-                         for key, v in traces.items()},
-                      "search_loss": np.asarray(result.loss_curve),
-                      "command": np.stack(commands),  # (motion steps, 8): what the network sent
+                         for key, v in motion.traces.items()},
+                      "search_loss": np.asarray(search.loss_curve),
+                      "command": np.stack(motion.commands),  # (motion steps, 8): what the network sent
                       "perception_io": observed}  # the scaled stirring data the search explained
+        steps = kitchen.config.motion_steps
         return TrialRecord(
             ingredient=kitchen.ingredient.name, amount=kitchen.amount, unit=kitchen.ingredient.kind.amount_unit,
-            seed=int(seed), search_mode=result.mode, sensor_balance=self.settings.search.sensor_balance,
-            slow_state=[float(v) for v in result.slow_state],
-            search_loss=float(result.loss), search_iterations=result.iterations,
-            search_seconds=float(result.seconds),
+            seed=int(seed), search_mode=search.mode, sensor_balance=self.settings.search.sensor_balance,
+            slow_state=[float(v) for v in search.slow_state],
+            search_loss=float(search.loss), search_iterations=search.iterations,
+            search_seconds=float(search.seconds),
             generation_feedback_rate=float(self.generation_rate), entry_feedback_rate=float(self.entry_rate),
             nearest_training={"index": nearest.index, "name": nearest.name, "ingredient": nearest.ingredient,
                               "amount": nearest.amount},
-            first_tool=record.first_tool, mean_grip=float(np.mean(grips)) if grips else 0.0,
-            stages=record.to_dict(), step_ms=1000.0 * step_seconds / max(config.motion_steps, 1),
-            work_tilt_deg=round(float(np.median(working_tilts)), 2) if working_tilts else None, arrays=arrays,
+            first_tool=record.first_tool, mean_grip=float(np.mean(motion.grips)) if motion.grips else 0.0,
+            stages=record.to_dict(), step_ms=1000.0 * motion.seconds / max(steps, 1),
+            work_tilt_deg=round(float(np.median(motion.working_tilts)), 2) if motion.working_tilts else None,
+            arrays=arrays,
         )
+
+
+@dataclass
+class _Motion:
+    """What the motion part leaves for the record: the judge, and what was sent and sensed."""
+
+    monitor: TrialMonitor
+    kept: bool = False  # whether the frames, traces and commands are kept (``run``'s ``keep_arrays``)
+    seconds: float = 0.0  # spent computing commands (encode, MTRNN, de-normalise), not simulating
+    grips: list[float] = field(default_factory=list)
+    working_tilts: list[float] = field(default_factory=list)  # deg, while the held tool works in the pot
+    commands: list[np.ndarray] = field(default_factory=list)
+    images: list[np.ndarray] = field(default_factory=list)
+    traces: dict[str, list[np.ndarray]] = field(
+        default_factory=lambda: {key: [] for key in ("joints", "grip", "force", "tactile")})
+
+    def keep(self, observation: Observation, command: np.ndarray) -> None:
+        self.commands.append(command)
+        self.images.append(observation.image)
+        for key in self.traces:
+            self.traces[key].append(getattr(observation, key))
 
 
 def write_trial_video(record: TrialRecord, path: str | Path, stir_steps: int, control_hz: float) -> Path:

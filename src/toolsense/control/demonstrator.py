@@ -40,9 +40,10 @@ from ..world.ingredients import Kind
 from ..world.kinematics import ArmIK, IKError, Pose
 from ..world.judge import StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen
-from ..world.scene import LEVEL_TILT, TURNER_BLADE
-from ..world.scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
-                              pose_with_lowest_at, turn_in_place)
+from ..world.tools import LEVEL_TILT, TURNER_BLADE
+from ..world.truth import KitchenTruth
+from .scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
+                       pose_with_lowest_at, turn_in_place)
 from .tracking import BLIND, PlanFollower, TrackingSettings, smooth_joint_error
 
 VARIANTS = ("correct", "wrong_tool", "weak_grip", "wrong_tilt")
@@ -327,7 +328,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     """
     kitchen.perception_part(seed)
-    monitor = TrialMonitor(kitchen)
+    monitor = TrialMonitor(KitchenTruth(kitchen))
     try:
         actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant,
                                         scoop, slide).plan(kitchen)

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..world.judge import JudgeSettings, StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen
+from ..world.truth import KitchenTruth
 from .episodes import MODALITIES, Episode, EpisodeMeta
 
 
@@ -66,7 +67,7 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
         motion = _replay(actions)
     if len(motion) != config.motion_steps:
         raise ValueError(f"motion planner returned {len(motion)} steps, expected {config.motion_steps}")
-    monitor = TrialMonitor(kitchen, judge)
+    monitor = TrialMonitor(KitchenTruth(kitchen), judge)
     for step in range(config.motion_steps):
         demonstrated, sent = motion(step)
         # a command sent as demonstrated is recorded as the kitchen took it (speed-limited)

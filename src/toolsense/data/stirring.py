@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..world.kitchen import Kitchen
+from ..world.truth import KitchenTruth
 from .episodes import MODALITIES
 
 
@@ -25,8 +26,9 @@ class StirRecord:
 def record_stirring(kitchen: Kitchen, seed: int, steps: int | None = None) -> StirRecord:
     """Reset with ``seed``, stir for ``steps`` (default: the config's stir_steps), keep every sample."""
     kitchen.reset(seed)
-    before = kitchen.ground_truth().location_counts["pot"]
+    truth = KitchenTruth(kitchen)
+    before = truth.ground_truth().location_counts["pot"]
     observations = [observation.as_dict() for observation in kitchen.stir(steps)]
-    after = kitchen.ground_truth().location_counts["pot"]
+    after = truth.ground_truth().location_counts["pot"]
     return StirRecord(kitchen.ingredient.name, kitchen.amount, seed,
                       {key: np.stack([row[key] for row in observations]) for key in MODALITIES}, before, after)

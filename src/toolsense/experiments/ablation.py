@@ -13,7 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-from ..model.config import EXPERIMENT_2_INPUT_SETS, Modalities, preset as model_preset
+from ..model.config import EXPERIMENT_2_INPUT_SETS, Modalities
+from ..model.presets import preset as model_preset
 from ..model.training import train_model
 from .datasets import load_sequences
 from .evaluate import EvaluateSettings, TrialSpec, evaluate

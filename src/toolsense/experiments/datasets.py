@@ -12,7 +12,7 @@ from ..data.images import ImageSizeError, fit_image_size
 from ..model.config import MOTOR_SOURCES, MOTOR_SPACES
 from ..model.sequences import SequenceArrays
 from ..world.kinematics import ArmIK
-from ..world.scene import TOOLS, KitchenLayout
+from ..world.layout import TOOLS, KitchenLayout
 
 
 def load_sequences(folder: str | Path, image_height: int, image_width: int,

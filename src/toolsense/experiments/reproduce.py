@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from ..model import load_model
-from ..model.config import preset as model_preset
+from ..model.presets import preset as model_preset
 from ..model.training import ProgressCallback, train_model
 from .ablation import INPUT_SETS, ablation
 from .collect import COLLECT_PRESETS, collect, plan_specs

@@ -6,15 +6,14 @@ same on simulated or real robot data.
 
 from .cae import CAE, ImageDecoder, ImageEncoder, encode_frames
 from .checkpoint import ModelFormatError, load_model, save_model
-from .config import (EXPERIMENT_2_INPUT_SETS, PRESET_NAMES, CAEConfig,
-                                    ConfigError, Modalities, ModelConfig, MTRNNConfig, RunConfig,
-                                    TrainConfig, preset)
+from .config import (EXPERIMENT_2_INPUT_SETS, CAEConfig, ConfigError, Modalities, ModelConfig,
+                     MTRNNConfig, RunConfig, TrainConfig)
 from .mtrnn import MTRNN, Rollout, mix_feedback, sequence_losses
 from .normalize import IONormalizer, MinMaxScaler
+from .presets import PRESET_NAMES, preset
 from .sequences import SequenceArrays, SequenceFormatError
 from .trained import LatentCode, TrainedModel, TrainingCurves, resolve_device
-from .training import (ProgressEvent, TrainingStateError, rich_progress,
-                                      train_model)
+from .training import ProgressEvent, TrainingStateError, rich_progress, train_model
 
 __all__ = [
     "CAE", "CAEConfig", "ConfigError", "EXPERIMENT_2_INPUT_SETS", "IONormalizer", "ImageDecoder",

@@ -32,8 +32,6 @@ IO_BLOCK_NAMES: tuple[str, ...] = ("image", "motor", "tactile", "force", "grip")
 MOTOR_SOURCES: tuple[str, ...] = ("command", "observed")
 MOTOR_SPACES: tuple[str, ...] = ("joints", "grip_pose")
 OptimizerName = Literal["sgd", "adam"]
-PresetName = Literal["tiny", "quick", "paper"]
-PRESET_NAMES: tuple[str, ...] = ("tiny", "quick", "paper")
 
 
 class ConfigError(ToolsenseError, ValueError):
@@ -254,29 +252,16 @@ EXPERIMENT_2_INPUT_SETS: tuple[Modalities, ...] = (
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Everything that fixes the model's shapes and what its motor dimensions mean.
+    """Everything that fixes the model's shapes and what its motor dimensions mean (docs/model.md)."""
 
-    ``motor_source`` says what the 7 motor values are. The paper's robot learns and is sent its
-    joint angles, and a stiff industrial arm is where it is told to be. The simulated arm's
-    position servos lag their targets (over the 48 demonstrations the measured grip point is
-    4.4 mm from the commanded one at the median, 14.8 mm at the 90th percentile:
-    ``benchmarks/servo_lag.py``), so a network that predicts *measured* angles and sends them as
-    targets trails the demonstration by that lag again. ``command`` (the
-    default): the motor values are the joint targets and gripper opening the demonstrator sent —
-    what the network then sends is what the demonstration sent; force, touch and the camera still
-    carry what really happened. ``observed``: the measured joint angles and gripper opening.
-
-    ``motor_space`` says how the arm's 6 motor values describe it: ``joints``, its joint angles,
-    as published; ``grip_pose``, the grip point's position (m) and the hand's rotation vector
-    (rad, from the upright hand), the joint targets then coming from inverse kinematics each
-    step. The pot's bottom is one height in every demonstration, which in joint space is a
-    curved surface. The 7th value is the gripper opening either way.
-    """
-
-    cae: CAEConfig = field(default_factory=CAEConfig)
-    mtrnn: MTRNNConfig = field(default_factory=MTRNNConfig)
-    modalities: Modalities = field(default_factory=Modalities)
+    cae: CAEConfig = field(default_factory=CAEConfig)  # the image encoder (Table I)
+    mtrnn: MTRNNConfig = field(default_factory=MTRNNConfig)  # the recurrent network (Table II)
+    modalities: Modalities = field(default_factory=Modalities)  # which sensors enter (experiment 2)
+    # the 7 motor values: "command", the joint targets and opening sent (the servos lag them), or
+    # "observed", the measured angles and opening (the paper's robot, whose stiff arm does not lag)
     motor_source: str = "command"
+    # the arm's 6 values: "joints", the joint angles (as published), or "grip_pose", the grip
+    # point's position (m) and rotation vector (rad) from the upright hand, joints then by IK
     motor_space: str = "joints"
 
     def __post_init__(self) -> None:
@@ -304,54 +289,38 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """How the CAE and then the MTRNN are trained.
+    """How the CAE and then the MTRNN are trained; the settings beyond the paper are off by default.
 
-    The MTRNN is trained full-batch (all sequences, whole length, one update per epoch, as in
-    Eq. 6 where n counts epochs) on the summed loss of Eq. 5. The CAE is trained on every
-    ``cae_frame_stride``-th frame of each sequence in mini-batches, on the summed loss of Eq. 1.
-    ``mtrnn_gradient_clip`` caps the global norm of the MTRNN gradient (weights, biases, Cs(0))
-    at that many times the number of data values B (L-1) io, so the cap does not depend on the
-    data's size; 0 turns it off. Clipping stops the loss spikes that Adam otherwise produces on
-    433-step BPTT; the paper's plain gradient descent has none.
-    ``mtrnn_final_learning_rate`` anneals the MTRNN's learning rate along a half cosine from
-    ``mtrnn_learning_rate`` at the first epoch to this value at the last (None: constant, as
-    published). ``mtrnn_motor_weight`` scales the squared error of the motor and grip dimensions
-    in Eq. 5 (1: every dimension alike, as published): the noisy contact sensors otherwise take
-    most of the loss, while the commands are what the robot executes.
-    ``mtrnn_focus_weight`` scales the squared error of every dimension at the steps a sequence
-    marks as its focus (``SequenceArrays.focus``; 1: every step alike, as published). In the
-    kitchen these are the steps where the demonstration's tool works in the pot, a tenth or
-    less of the 434 for the ladle, where a centimetre decides whether grains come up; with equal
-    weights the network's commands there run higher than the demonstrations at 300 ml.
-    ``mtrnn_input_noise`` is the standard deviation of Gaussian noise added, afresh each epoch,
-    to the data that Eq. 4 feeds into the IO layer, on the blocks named in
-    ``mtrnn_input_noise_blocks``, while the error of Eq. 5 is taken against the clean data (0: no
-    noise, as published). This is the Ogata lab's later recipe (their EIPL library): a network
-    that sees perturbed states and is asked for the demonstrated next one learns to pull a
-    perturbed state back to the path. It is in the normalised units of the IO layer ([-0.9, 0.9]);
-    the image block's noise falls on the CAE features, not on the pixels.
-    ``device`` "auto" picks CUDA when present. ``checkpoint_every_s`` is the wall time between
-    resumable checkpoints (0: after every epoch); resuming reproduces an uninterrupted run exactly.
+    The MTRNN is trained full-batch (all sequences, whole length, one update per epoch: Eq. 6's n
+    counts epochs) on Eq. 5's summed loss; the CAE in mini-batches on Eq. 1's. What each setting
+    beyond the paper did in the closed loop is measured in docs/model.md.
     """
 
-    seed: int = 0
-    device: str = "auto"
+    seed: int = 0  # of every generator in training: the same seed trains the same model
+    device: str = "auto"  # "auto" (CUDA when present), "cpu", "cuda" or "cuda:N"
     cae_optimizer: OptimizerName = "adam"
     cae_learning_rate: float = 1e-3
-    cae_momentum: float = 0.0
+    cae_momentum: float = 0.0  # for "sgd"
     cae_epochs: int = 20
     cae_batch_size: int = 32
-    cae_frame_stride: int = 1
+    cae_frame_stride: int = 1  # the CAE trains on every n-th frame of every sequence
     mtrnn_optimizer: OptimizerName = "adam"
     mtrnn_learning_rate: float = 1e-3
+    # cap on the global gradient norm (weights, biases, Cs(0)) per data value B (L-1) io, so that it
+    # does not depend on the data's size; stops Adam's loss spikes on 433-step BPTT; 0: off
     mtrnn_gradient_clip: float = 0.0
     mtrnn_epochs: int = 1000
-    mtrnn_final_learning_rate: float | None = None
-    mtrnn_motor_weight: float = 1.0
+    mtrnn_final_learning_rate: float | None = None  # anneal along a half cosine to this; None: constant
+    mtrnn_motor_weight: float = 1.0  # weight of the motor and grip errors in Eq. 5 (1: as published)
+    # weight of every error at the steps a sequence marks as its focus (``SequenceArrays.focus``:
+    # in the kitchen, while the demonstration's tool works in the pot); 1: as published
     mtrnn_focus_weight: float = 1.0
+    # std of Gaussian noise added afresh each epoch to the data Eq. 4 feeds in, on these IO blocks,
+    # with Eq. 5's error against the clean data (the EIPL recipe), in the IO layer's normalised
+    # units; the image block's falls on the CAE features, not the pixels; 0: none, as published
     mtrnn_input_noise: float = 0.0
     mtrnn_input_noise_blocks: tuple[str, ...] = ("image", "motor", "grip")
-    checkpoint_every_s: float = 30.0
+    checkpoint_every_s: float = 30.0  # wall time between resumable checkpoints (0: every epoch)
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -462,85 +431,3 @@ def _convert(hint: Any, value: Any, path: str) -> Any:
                                      (hint is int and isinstance(value, bool))):
         _fail(path, f"must be of type {hint.__name__}", value)
     return value
-
-
-def preset(name: str, modalities: Modalities | None = None) -> RunConfig:
-    """The named preset: ``tiny`` (tests, seconds), ``quick`` (2-core CPU, about 15 min), ``paper``.
-
-    - ``paper``: Table I and II sizes; plain gradient descent, lr 1e-4, on the MTRNN (Eqs. 6-7);
-      SGD on the CAE for 1000 epochs (Sec. IV-A; the CAE's learning rate and batch size and the
-      MTRNN's epoch count are not given in the paper and are our choices). Uses CUDA when present.
-    - ``quick``: same MTRNN, a CAE with a quarter of the channels trained on every 10th frame;
-      Adam for both, which converges far faster than plain gradient descent on this loss, with
-      the MTRNN's gradient norm clipped (measured: without it Adam's loss spikes by 10-100x).
-      20,000 MTRNN epochs: on the 48 demonstrations, 5,000 left the generated grip point 17 mm
-      (median) from the demonstrations' and no closed-loop trial succeeded; 20,000 bring it to
-      10 mm and the first successes (``benchmarks/rollout_precision.py``, ``toolsense evaluate``;
-      measured with ``motor_source="observed"``).
-      Motion generation mixes in 5 % live data (feedback rate 0.95) instead of the paper's 20 %:
-      closed loop on the demonstrations' own worlds (the training seeds, not a study's), the
-      quick model served 4 of 24 trials at 0.8, 7 at 0.95 and 9 at 1.0; the network answers live
-      data it was trained to see only 10 % of (0.9 in training) poorly, and 0.95 keeps it online.
-      The learning rate stays constant and every dimension weighs alike (``mtrnn_final_learning_rate``
-      None, ``mtrnn_motor_weight`` 1). The scripted plans need precise commands: executed with
-      smooth joint errors of 0, 0.01 and 0.025 rad they served 15, 9 and 1 of 18 block trials and
-      15, 8 and 1 of 18 grain trials (``benchmarks/demo_success.py --joint-error``), and this
-      preset's model misses its own demonstrations by 0.0245 rad on average
-      (``benchmarks/rollout_precision.py``). Annealing to 1e-5 with the motor and grip errors
-      weighing 5 times, trained from the start on the same data, missed them by 0.0267 rad
-      (10.4 mm at the grip point against 9.8), so it is not the default.
-    - ``tiny``: tiny images and networks so that the tests train a model in seconds.
-    """
-    chosen = modalities or Modalities()
-    if name == "paper":
-        run = RunConfig(
-            model=ModelConfig(cae=CAEConfig(), mtrnn=MTRNNConfig(), modalities=chosen),
-            train=TrainConfig(cae_optimizer="sgd", cae_learning_rate=1e-6, cae_epochs=1000,
-                              cae_batch_size=32, cae_frame_stride=1, mtrnn_optimizer="sgd",
-                              mtrnn_learning_rate=1e-4, mtrnn_epochs=100_000,
-                              checkpoint_every_s=120.0))
-    elif name == "quick":
-        run = RunConfig(
-            model=ModelConfig(cae=CAEConfig(channels=(8, 16, 32, 64, 128)),
-                              mtrnn=MTRNNConfig(feedback_rate_generation=0.95), modalities=chosen),
-            train=TrainConfig(cae_optimizer="adam", cae_learning_rate=1e-3, cae_epochs=40,
-                              cae_batch_size=32, cae_frame_stride=10, mtrnn_optimizer="adam",
-                              mtrnn_learning_rate=1e-3, mtrnn_gradient_clip=0.01,
-                              mtrnn_epochs=20_000, checkpoint_every_s=30.0))
-    elif name == "tiny":
-        run = RunConfig(
-            model=ModelConfig(cae=CAEConfig(image_height=12, image_width=16, channels=(4, 8),
-                                            hidden_size=16, feature_size=3),
-                              mtrnn=MTRNNConfig(fast_size=12, slow_size=3, slow_tau=10.0),
-                              modalities=chosen),
-            train=TrainConfig(device="cpu", cae_optimizer="adam", cae_learning_rate=3e-3,
-                              cae_epochs=3, cae_batch_size=16, cae_frame_stride=2,
-                              mtrnn_optimizer="adam", mtrnn_learning_rate=1e-2,
-                              mtrnn_gradient_clip=0.01, mtrnn_epochs=300,
-                              checkpoint_every_s=1.0))
-    else:
-        raise ConfigError(f"config field 'preset': must be one of {', '.join(PRESET_NAMES)}, "
-                          f"got {shown(name)}")
-    return run
-
-
-def with_image_encoder(run: RunConfig, encoder: str) -> RunConfig:
-    """``run`` with its image encoder swapped: ``cae`` leaves it as it is; ``keypoints`` puts the
-    spatial-attention autoencoder in the CAE's place, sized for the preset's images.
-
-    The keypoint encoder keeps the CAE's feature count (15 at Table I's size: 5 points, 5 global
-    features), so the MTRNN and its IO layer are the same size. Its attention map is a quarter of
-    the image each way (two strided convolutions: 24 x 32 at 128 x 96), fine enough to place a
-    block to 4 pixels before the softmax interpolates between cells.
-    """
-    if encoder not in IMAGE_ENCODERS:
-        _fail("cae.encoder", f"must be one of {', '.join(IMAGE_ENCODERS)}", encoder)
-    if encoder == "cae":
-        return run
-    cae = run.model.cae
-    small = cae.image_height < 32
-    keypoint_cae = dataclasses.replace(
-        cae, encoder="keypoints", channels=(4, 8) if small else (16, 32),
-        hidden_size=8 if small else 64, keypoints=max(1, cae.feature_size // 3),
-        feature_size=cae.feature_size)
-    return dataclasses.replace(run, model=dataclasses.replace(run.model, cae=keypoint_cae))

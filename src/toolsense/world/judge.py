@@ -36,8 +36,8 @@ import json
 from dataclasses import asdict, dataclass, field
 
 from .ingredients import Kind
-from .kitchen import Kitchen
-from .scene import TOOLS
+from .layout import TOOLS
+from .truth import KitchenTruth
 
 STAGES = ("tool_selection", "tool_grasping", "picking_up", "pouring")
 
@@ -92,8 +92,8 @@ class StageRecord:
 class TrialMonitor:
     """Watches the motion part; call ``observe()`` after every step, then ``verdict()``."""
 
-    def __init__(self, kitchen: Kitchen, settings: JudgeSettings = JudgeSettings()) -> None:
-        self.kitchen = kitchen
+    def __init__(self, truth: KitchenTruth, settings: JudgeSettings = JudgeSettings()) -> None:
+        self.truth = truth
         self.settings = settings
         self.step = 0
         self._held_run: dict[str, int] = {tool: 0 for tool in TOOLS}
@@ -110,8 +110,8 @@ class TrialMonitor:
 
     def observe(self) -> None:
         self.step += 1
-        kitchen = self.kitchen
-        held = self.held = kitchen.held_tool()
+        world = self.truth
+        held = self.held = world.held_tool()
         for tool in TOOLS:
             self._held_run[tool] = self._held_run[tool] + 1 if held == tool else 0
         if self.first_tool is None and held in ("ladle", "turner") and self._held_run[held] >= self.settings.debounce_steps:
@@ -121,11 +121,11 @@ class TrialMonitor:
         released = self._released_run = self._released_run + 1 if held != self.first_tool else 0
         if self.dropped_step is None and released >= self.settings.debounce_steps:
             self.dropped_step = self.step - released + 1
-        truth = kitchen.ground_truth()
+        truth = world.ground_truth()
         if not truth.tool_on_rack[self.first_tool]:
             self.left_rack = True
-        lay = kitchen.layout
-        end = kitchen.tool_working_point(self.first_tool)
+        lay = world.layout
+        end = world.tool_working_point(self.first_tool)
         rim = lay.pot_bottom_z + lay.pot_height
         if lay.inside_pot(end, above_rim=0.0)[0]:
             self._inside_pot = True
@@ -137,18 +137,18 @@ class TrialMonitor:
                 self.picked_amount, self.picked_step = load, self.step
 
     def _enough(self, amount: float) -> bool:
-        if self.kitchen.ingredient.kind is Kind.BLOCK:
+        if self.truth.ingredient.kind is Kind.BLOCK:
             return amount >= self.settings.min_transfer_blocks - 1e-9
         return amount > self.settings.min_transfer_ml
 
     def verdict(self) -> StageRecord:
-        kitchen = self.kitchen
-        truth = kitchen.ground_truth()
-        right = kitchen.ingredient.best_tool
+        world = self.truth
+        truth = world.ground_truth()
+        right = world.ingredient.best_tool
         bowl = truth.amount("bowl")
         spilled = truth.amount("spilled")
         picked = self.picked_amount if self.picked_amount is not None else 0.0
-        blocks = kitchen.ingredient.kind is Kind.BLOCK
+        blocks = world.ingredient.kind is Kind.BLOCK
         tolerance = self.settings.spill_tolerance_blocks if blocks else self.settings.spill_tolerance_ml
 
         failure = ""
@@ -173,7 +173,7 @@ class TrialMonitor:
             failure = "pouring: " + (f"{bowl:g} {truth.unit} in the bowl" if not self._enough(bowl)
                                      else f"spilled {spilled:g} {truth.unit} (tolerance {tolerance:g})")
         return StageRecord(
-            ingredient=kitchen.ingredient.name, amount=kitchen.amount, unit=truth.unit, right_tool=right,
+            ingredient=world.ingredient.name, amount=world.amount, unit=truth.unit, right_tool=right,
             first_tool=self.first_tool, tool_selection=selection, tool_grasping=grasping, picking_up=picking,
             pouring=pouring, picked_amount=float(picked), bowl_amount=float(bowl), spilled_amount=float(spilled),
             held_at_end=truth.held_tool, failure=failure,

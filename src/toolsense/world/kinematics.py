@@ -15,7 +15,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import ToolsenseError
-from .scene import ARM_JOINTS, KitchenLayout, _add_fixtures, _add_robot, working_point
+from .layout import ARM_JOINTS, KitchenLayout
+from .scene import add_fixtures, add_robot
+from .tools import working_point
 
 
 class IKError(ToolsenseError, RuntimeError):
@@ -55,8 +57,8 @@ def held_tool_point(pose: Pose, tool: str) -> np.ndarray:
 def build_robot_model(layout: KitchenLayout) -> mujoco.MjModel:
     spec = mujoco.MjSpec()
     spec.compiler.degree = False
-    _add_fixtures(spec, layout)
-    _add_robot(spec, layout)
+    add_fixtures(spec, layout)
+    add_robot(spec, layout)
     return spec.compile()
 
 

@@ -21,13 +21,11 @@ import numpy as np
 from ..errors import ToolsenseError
 from .config import WorldConfig
 from .geometry import mat_to_quat
-from .ingredients import Ingredient, Kind, check_amount
+from .ingredients import Ingredient, check_amount
+from .layout import ARM_JOINTS, FINGER_JOINTS, TOOLS, KitchenLayout
 from .motions import StirSettings, stir_joint_targets
-from .scene import (
-    ARM_JOINTS, FINGER_JOINTS, FINGER_MAX_TRAVEL, HANDLE_RADIUS, LADLE_CUP_DEPTH,
-    LADLE_CUP_RADIUS, TOOLS, TURNER_BLADE, TURNER_BLADE_START, KitchenLayout, build_spec,
-    ingredient_extent, rest_pose, ladle_cup_frame, tilt_of, turner_blade_axes, working_point,
-)
+from .scene import FINGER_MAX_TRAVEL, build_spec
+from .tools import HANDLE_RADIUS, rest_pose, tilt_of, working_point
 
 
 class WorldUnstableError(ToolsenseError, RuntimeError):
@@ -51,34 +49,6 @@ class Observation:
     def as_dict(self) -> dict[str, np.ndarray]:
         return {"image": self.image, "joints": self.joints, "grip": self.grip, "force": self.force, "tactile": self.tactile}
 
-
-@dataclass
-class GroundTruth:
-    """What a judge may know and the robot may not: tool states and where the ingredient is."""
-
-    held_tool: str | None  # the tool both finger pads touch, if any
-    tool_positions: dict[str, np.ndarray]
-    tool_on_rack: dict[str, bool]
-    ingredient_positions: np.ndarray  # (N, 3)
-    location_counts: dict[str, int]  # bodies in pot / bowl / ladle / turner / spilled / elsewhere
-    amount_per_body: float  # ml per particle, or 1 block
-    unit: str
-
-    def amount(self, location: str) -> float:
-        return self.location_counts.get(location, 0) * self.amount_per_body
-
-    def as_dict(self) -> dict:
-        return {
-            "held_tool": self.held_tool,
-            "tool_positions": {k: v.tolist() for k, v in self.tool_positions.items()},
-            "tool_on_rack": dict(self.tool_on_rack),
-            "location_counts": dict(self.location_counts),
-            "amount_per_body": self.amount_per_body,
-            "unit": self.unit,
-        }
-
-
-LOCATIONS = ("pot", "bowl", "ladle", "turner", "spatula", "spilled", "elsewhere")
 
 
 @dataclass
@@ -122,10 +92,6 @@ class Kitchen:
         self._ingredient_body = np.array([m.body(f"ingredient_{i}").id for i in range(self.count)])
         self._ingredient_qpos = np.array([m.joint(f"ingredient_{i}_free").qposadr[0] for i in range(self.count)])
         self._free_dof = np.array([m.jnt_dofadr[j] for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE])
-        self._pad_geoms = (m.geom("pad_left").id, m.geom("pad_right").id)
-        self._tool_of_geom = np.full(m.ngeom, -1)
-        for index, tool in enumerate(TOOLS):
-            self._tool_of_geom[m.geom_bodyid == self._tool_body[tool]] = index
         self._command = np.zeros(ACTION_SIZE)
         self.steps = 0
         self.timings = StepTimings()
@@ -395,19 +361,7 @@ class Kitchen:
         except Exception:
             pass
 
-    # --- ground truth ------------------------------------------------------------------------
-
-    def held_tool(self) -> str | None:
-        """The tool touched by both finger pads at once."""
-        d = self.data
-        touching: list[set[int]] = [set(), set()]
-        for c in d.contact[: d.ncon]:
-            for pad_index, pad in enumerate(self._pad_geoms):
-                other = c.geom2 if c.geom1 == pad else c.geom1 if c.geom2 == pad else -1
-                if other >= 0 and self._tool_of_geom[other] >= 0:
-                    touching[pad_index].add(int(self._tool_of_geom[other]))
-        both = touching[0] & touching[1]
-        return TOOLS[min(both)] if both else None
+    # --- state the motions and the judge read -------------------------------------------------
 
     def tool_pose(self, tool: str) -> tuple[np.ndarray, np.ndarray]:
         body = self._tool_body[tool]
@@ -419,71 +373,14 @@ class Kitchen:
         return origin + rotation @ working_point(tool)
 
     def tool_tilt(self, tool: str) -> float:
-        """The tool's tilt (rad) as ``scene.tool_rotation`` defines it: 0 with the handle upright,
-        as while stirring; at ``scene.LEVEL_TILT[tool]`` its cup or blade is level; negative the
+        """The tool's tilt (rad) as ``tools.tool_rotation`` defines it: 0 with the handle upright,
+        as while stirring; at ``tools.LEVEL_TILT[tool]`` its cup or blade is level; negative the
         other way (the demonstrator's ladle sweeps at -42 deg)."""
         return tilt_of(self.tool_pose(tool)[1])
 
     def ingredient_positions(self) -> np.ndarray:
         return self.data.xpos[self._ingredient_body].copy()
 
-    def classify_ingredient(self) -> np.ndarray:
-        """Location index (into ``LOCATIONS``) of every ingredient body, from geometry alone."""
-        positions = self.ingredient_positions()
-        lay = self.layout
-        extent = ingredient_extent(self.ingredient, self.config)
-        out = np.full(len(positions), LOCATIONS.index("elsewhere"))
-
-        def in_cylinder(centre, radius, bottom, top):
-            radial = np.hypot(positions[:, 0] - centre[0], positions[:, 1] - centre[1])
-            return (radial < radius) & (positions[:, 2] > bottom) & (positions[:, 2] < top)
-
-        pot = in_cylinder(lay.pot_center, lay.pot_radius, lay.pot_bottom_z - 0.01, lay.pot_bottom_z + lay.pot_height + 0.02)
-        bowl = in_cylinder(lay.bowl_center, lay.bowl_radius + lay.bowl_height * 0.25, lay.table_height - 0.01,
-                           lay.table_height + lay.bowl_height + 0.03)
-        ladle = self._in_ladle_cup(positions, extent)
-        turner = self._on_turner_blade(positions, extent)
-        spilled = positions[:, 2] < lay.table_height + 2.5 * extent
-        out[spilled] = LOCATIONS.index("spilled")
-        out[pot] = LOCATIONS.index("pot")
-        out[bowl] = LOCATIONS.index("bowl")
-        out[turner] = LOCATIONS.index("turner")
-        out[ladle] = LOCATIONS.index("ladle")
-        return out
-
-    def _in_ladle_cup(self, positions: np.ndarray, extent: float) -> np.ndarray:
-        origin, rot = self.tool_pose("ladle")
-        local = (positions - origin) @ rot  # into the tool frame
-        bottom, opening = ladle_cup_frame()
-        rel = local - bottom
-        height = rel @ opening
-        radial = np.linalg.norm(rel - np.outer(height, opening), axis=1)
-        return (height > -0.005) & (height < LADLE_CUP_DEPTH + extent) & (radial < LADLE_CUP_RADIUS + 0.01)
-
-    def _on_turner_blade(self, positions: np.ndarray, extent: float) -> np.ndarray:
-        origin, rot = self.tool_pose("turner")
-        local = (positions - origin) @ rot
-        along, normal = turner_blade_axes()
-        rel = local - TURNER_BLADE_START
-        s = rel @ along
-        height = rel @ normal
-        return (s > -0.01) & (s < TURNER_BLADE[0] + 0.01) & (np.abs(rel[:, 0]) < TURNER_BLADE[1] / 2 + 0.01) & \
-            (height > -0.005) & (height < 2 * extent + 0.02)
-
-    def ground_truth(self) -> GroundTruth:
-        locations = self.classify_ingredient()
-        counts = {name: int(np.sum(locations == i)) for i, name in enumerate(LOCATIONS)}
-        on_rack = {}
-        positions = {}
-        for tool in TOOLS:
-            pos, _ = self.tool_pose(tool)
-            positions[tool] = pos
-            rest = self._rest_poses.get(tool)
-            on_rack[tool] = rest is not None and bool(np.linalg.norm(pos - rest[0]) < 0.02)
-        per_body = 1.0 if self.ingredient.kind is Kind.BLOCK else self.ingredient.parcel_volume_ml(
-            self.config.packing_fraction, self.config.particle_radius_scale)
-        return GroundTruth(self.held_tool(), positions, on_rack, self.ingredient_positions(), counts, per_body,
-                           self.ingredient.kind.amount_unit)
 
     # --- placement ---------------------------------------------------------------------------
 

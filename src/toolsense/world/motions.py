@@ -16,7 +16,8 @@ from functools import lru_cache
 import numpy as np
 
 from .kinematics import ArmIK, Pose
-from .scene import SPATULA_BLADE_HALF, SPATULA_HANDLE_BELOW_GRIP, KitchenLayout
+from .layout import KitchenLayout
+from .tools import SPATULA_BLADE_HALF, SPATULA_HANDLE_BELOW_GRIP
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,6 @@ the two frictions and make milk grip the pot).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -22,69 +21,16 @@ import numpy as np
 from .config import WorldConfig
 from .geometry import look_at_xyaxes, mat_to_quat, quat_axis_angle, quat_mul, quat_to_mat
 from .ingredients import Ingredient
+from .layout import NEXTAGE_ARM, NEXTAGE_CHEST_HEIGHT, NEXTAGE_LINK_MASSES, NEXTAGE_LINK_RADII, KitchenLayout
+from .tools import (
+    COLLAR_BELOW_GRIP, COLLAR_HALF, HANDLE_ABOVE_GRIP, HANDLE_RADIUS, HANDLE_SPREAD, LADLE_CUP_DEPTH,
+    LADLE_CUP_QUAT, LADLE_CUP_RADIUS, LADLE_CUP_SEGMENTS, LADLE_FLARE, LADLE_WALL, SPATULA_BLADE_HALF,
+    SPATULA_HANDLE_BELOW_GRIP, TOOL_GRIP_FRICTION, TOOL_HANDLE_BELOW_GRIP, TURNER_BLADE,
+    TURNER_BLADE_HALF_THICKNESS, TURNER_BLADE_START, TURNER_SLATS, TURNER_SLOT_WIDTH, ladle_cup_frame,
+    rest_pose, turner_blade_axes,
+)
 
 FIXTURE, ITEM, ROBOT = 1, 2, 4
-
-ARM_JOINTS = tuple(f"rarm_joint{i}" for i in range(6))
-FINGER_JOINTS = ("finger_left", "finger_right")
-TOOLS = ("ladle", "turner", "spatula")
-
-# Nextage Open right arm: joint offsets from the parent joint (m) and axes, from its published
-# kinematics; joint ranges rounded from its data sheet (rad).
-NEXTAGE_CHEST_HEIGHT = 0.267
-NEXTAGE_ARM = (
-    # name, offset from parent, axis, range, armature, position gain, damping gain
-    ("rarm_joint0", (0.04, -0.135, 0.1015), (0, 0, 1), (-1.53, 1.53), 0.10, 1500.0, 120.0),
-    ("rarm_joint1", (0.0, 0.0, 0.066), (0, 1, 0), (-2.44, 1.05), 0.10, 1500.0, 120.0),
-    ("rarm_joint2", (0.0, -0.095, -0.25), (0, 1, 0), (-2.75, 1.0), 0.08, 1000.0, 80.0),
-    ("rarm_joint3", (0.1805, 0.0, -0.03), (1, 0, 0), (-2.87, 2.87), 0.03, 300.0, 20.0),
-    ("rarm_joint4", (0.1495, 0.0, 0.0), (0, 1, 0), (-1.75, 1.75), 0.03, 300.0, 20.0),
-    ("rarm_joint5", (0.0, 0.0, -0.1335), (0, 0, 1), (-2.84, 2.84), 0.02, 200.0, 14.0),
-)
-NEXTAGE_LINK_RADII = (0.05, 0.045, 0.04, 0.035, 0.03, 0.03)
-NEXTAGE_LINK_MASSES = (1.2, 1.6, 1.2, 0.9, 0.6, 0.4)
-
-
-@dataclass(frozen=True)
-class KitchenLayout:
-    """Where things stand. Fixed for every trial, as in the paper (the rack never moves)."""
-
-    table_height: float = 0.70
-    table_center: tuple[float, float] = (0.45, -0.05)
-    table_half: tuple[float, float] = (0.32, 0.55)
-    waist_height: float = 0.72  # shoulder about 0.45 m above the table, as at a Nextage workbench
-    pot_center: tuple[float, float] = (0.47, -0.08)
-    # A small pot (17 cm across) keeps a 300 ml bed deep enough for a ladle to scoop from.
-    pot_radius: float = 0.085
-    pot_height: float = 0.07
-    bowl_center: tuple[float, float] = (0.45, 0.11)  # the right arm cannot tip a ladle out further left
-    bowl_radius: float = 0.08
-    bowl_height: float = 0.05
-    # The rack: each tool hangs upright at a fixed place (x, y of its grasp point), right of the pot.
-    ladle_rest: tuple[float, float] = (0.47, -0.27)
-    turner_rest: tuple[float, float] = (0.31, -0.27)
-    spatula_parking: tuple[float, float, float] = (0.0, -0.65, 0.05)
-    head_eye: tuple[float, float, float] = (0.09, -0.035, 0.0)  # right eye, from the head joint
-    camera_target: tuple[float, float, float] = (0.48, -0.04, 0.0)  # on the table surface
-    camera_fovy: float = 58.0
-
-    def inside_pot(self, points: np.ndarray, above_rim: float = 0.02) -> np.ndarray:
-        """Which of ``points`` (N, 3) lie within the pot's radius and below its rim plus ``above_rim``."""
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        horizontal = np.linalg.norm(points[:, :2] - np.asarray(self.pot_center), axis=1)
-        return (horizontal < self.pot_radius) & (points[:, 2] < self.pot_bottom_z + self.pot_height + above_rim)
-
-    def rest_xy(self, tool: str) -> tuple[float, float]:
-        return {"ladle": self.ladle_rest, "turner": self.turner_rest}[tool]
-
-    @property
-    def pot_bottom_z(self) -> float:
-        return self.table_height + 0.006
-
-    @property
-    def head_position(self) -> np.ndarray:
-        chest = np.array([0.0, 0.0, self.waist_height + NEXTAGE_CHEST_HEIGHT])
-        return chest + np.array([0.0, 0.0, 0.302 + 0.066]) + np.array(self.head_eye)
 
 
 # --- geometry helpers ------------------------------------------------------------------------
@@ -152,7 +98,8 @@ def _round_container(body: mujoco.MjsBody, prefix: str, radius: float, height: f
 POT_RGBA = (0.55, 0.40, 0.26, 1.0)  # a brown pot: croissant and roasted bran are hard to see on it
 
 
-def _add_fixtures(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
+def add_fixtures(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
+    """Floor, table, pot, bowl, the rack's forks and the light: everything that never moves."""
     world = spec.worldbody
     _geom(world, mujoco.mjtGeom.mjGEOM_PLANE, (2, 2, 0.1), rgba=(0.35, 0.35, 0.38, 1), name="floor")
     tx, ty = layout.table_center
@@ -173,71 +120,8 @@ def _add_fixtures(spec: mujoco.MjSpec, layout: KitchenLayout) -> None:
         _add_rack_place(world, layout, tool)
 
     spec.worldbody.add_light(pos=[0.3, 0.0, 2.2], dir=[0.1, 0.0, -1.0], diffuse=[0.75, 0.75, 0.75], castshadow=False)
-
-
-# --- tools -------------------------------------------------------------------------------------
-# Tool frame: origin at the grasp point on the handle, handle along +z toward its grip end.
-# All three tools are held alike: the handle upright between the fingers, which close along the
-# tool frame's y (the tool frame is the grip-point frame while held). Every working end lies off
-# the handle along +y, so the load's weight and the drag of scooping or sliding act about the
-# frame's x axis, which the pads resist with their normals over their whole height. A grasp that
-# left the load's moment to pad friction alone (handles lying across the fingers) let the tools
-# pitch out of the hand under any real load. Handles are flat strips with round edges, made of
-# two capsules side by side across the pads: a single round handle spun about its own axis in the
-# fingers under a load's small off-axis moment, and a box squeezed between flat pads gets corner
-# contacts whose tilted normals squirt it out.
-
-HANDLE_RADIUS = 0.005  # half the handle's thickness between the pads
-HANDLE_SPREAD = 0.004  # the two capsules' axes lie this far either side of the handle's centre
-HANDLE_ABOVE_GRIP = 0.025  # stops short of the palm: the hand holds the tool from above
-TOOL_HANDLE_BELOW_GRIP = 0.15  # ladle and turner
-TOOL_GRIP_FRICTION = (1.0, 0.01, 0.0001)
-# The collar the tool hangs by on its rack fork, just below the fingers.
-COLLAR_BELOW_GRIP = 0.032
-COLLAR_HALF = (0.010, 0.018, 0.003)
-
-# The ladle: a deep cup whose opening is tipped LADLE_LEVEL_TILT toward +y from the handle, as on
-# a real ladle (handle near the plane of the rim), with thin steel walls: scooping relies on the
-# thin lip getting under grains the size of ours. Tilting the tool by LADLE_LEVEL_TILT levels it.
-LADLE_CUP_RADIUS = 0.035
-LADLE_CUP_DEPTH = 0.045
-LADLE_WALL = 0.0015
-LADLE_FLARE = 0.2  # walls lean out: the lowest wall becomes a ramp when the cup faces forward
-LADLE_CUP_SEGMENTS = 12
-LADLE_LEVEL_TILT = math.radians(70.0)
-
-# The slotted turner: a flat blade off the handle's lower end toward +y, flat at TURNER_LEVEL_TILT.
-TURNER_LEVEL_TILT = math.radians(10.0)
-TURNER_BLADE = (0.045, 0.06)  # length along the blade, width across (m): room to get behind a block
-TURNER_SLATS = 3
-TURNER_SLOT_WIDTH = 0.022  # wider than any grain parcel: grains and liquid fall through
-TURNER_BLADE_HALF_THICKNESS = 0.0006  # 1.2 mm steel: a thin edge gets under a block
-TURNER_BLADE_START = np.array([0.0, 0.0, -TOOL_HANDLE_BELOW_GRIP])
-
-SPATULA_BLADE_HALF = (0.028, 0.0025, 0.035)
-SPATULA_HANDLE_BELOW_GRIP = 0.16
-
-LEVEL_TILT = {"ladle": LADLE_LEVEL_TILT, "turner": TURNER_LEVEL_TILT, "spatula": 0.0}
+# Tool frame, handles and working ends: see ``tools.py``.
 ITEM_GROUP = (ITEM, FIXTURE | ITEM | ROBOT)
-
-
-def tool_rotation(tilt: float = 0.0, yaw: float = 0.0) -> np.ndarray:
-    """World rotation of a held tool (and of the gripper holding it).
-
-    ``tilt`` turns the tool about the world x axis (positive swings its working end toward +y and
-    its handle's top toward -y); ``yaw`` then turns the whole tool about the vertical. Tilt 0 is
-    the handle upright with the hand straight down, as while stirring.
-    """
-    return quat_to_mat(quat_axis_angle((0, 0, 1), yaw)) @ quat_to_mat(quat_axis_angle((1, 0, 0), tilt))
-
-
-def tilt_of(rotation: np.ndarray) -> float:
-    """The ``tilt`` (rad) of a tool whose world rotation is ``rotation``: ``tool_rotation``'s
-    inverse for the tilt, whatever the yaw (the handle is the tool's z axis, the tilt turns it
-    about the tool's x axis, which the yaw alone points)."""
-    handle, across = rotation[:, 2], rotation[:, 0]
-    forward = np.cross([0.0, 0.0, 1.0], across)  # the tool's +y, level, at its yaw
-    return float(math.atan2(-handle @ forward, handle[2]))
 
 
 def _tool_body(spec: mujoco.MjSpec, name: str, pos, quat=(1, 0, 0, 0)) -> mujoco.MjsBody:
@@ -258,21 +142,6 @@ def _handle(body: mujoco.MjsBody, name: str, below: float, rgba, mass: float, co
               group=ITEM_GROUP, name=f"{name}_collar", mass=0.005)
 
 
-# The cup's own frame (opening along its z) in the tool frame: the cup's geometry and its outline
-# are both built from it.
-LADLE_CUP_QUAT = quat_axis_angle((1, 0, 0), -LADLE_LEVEL_TILT)
-
-
-def ladle_cup_frame() -> tuple[np.ndarray, np.ndarray]:
-    """(bottom centre, opening axis) of the ladle cup in the tool frame; the rim meets the handle's end."""
-    alpha = LADLE_LEVEL_TILT
-    opening = np.array([0.0, math.sin(alpha), math.cos(alpha)])
-    across = np.array([0.0, math.cos(alpha), -math.sin(alpha)])  # in the rim's plane, away from the handle
-    handle_end = np.array([0.0, 0.0, -TOOL_HANDLE_BELOW_GRIP])
-    bottom = handle_end + across * (LADLE_CUP_RADIUS + 0.004) - opening * LADLE_CUP_DEPTH
-    return bottom, opening
-
-
 def _add_ladle(spec: mujoco.MjSpec, pos) -> None:
     body = _tool_body(spec, "ladle", pos)
     rgba = (0.75, 0.77, 0.8, 1)
@@ -282,17 +151,6 @@ def _add_ladle(spec: mujoco.MjSpec, pos) -> None:
                      segments=LADLE_CUP_SEGMENTS, flare=LADLE_FLARE, rgba=rgba, group=ITEM_GROUP, mass_total=0.06,
                      frame_quat=LADLE_CUP_QUAT, frame_pos=bottom,
                      friction=(0.5, 0.005, 0.0001))
-
-
-def turner_blade_axes() -> tuple[np.ndarray, np.ndarray]:
-    """(along-blade direction, blade normal) in the tool frame: flat at ``TURNER_LEVEL_TILT``."""
-    tau = TURNER_LEVEL_TILT
-    return np.array([0.0, math.cos(tau), -math.sin(tau)]), np.array([0.0, math.sin(tau), math.cos(tau)])
-
-
-def turner_blade_centre() -> np.ndarray:
-    along, _ = turner_blade_axes()
-    return TURNER_BLADE_START + along * TURNER_BLADE[0] / 2
 
 
 def _add_turner(spec: mujoco.MjSpec, pos, flex: float = 0.0) -> None:
@@ -336,49 +194,6 @@ def _add_spatula(spec: mujoco.MjSpec, pos) -> None:
           name="spatula_blade", mass=0.03)
 
 
-def working_point(tool: str) -> np.ndarray:
-    """The point of the tool that does the work (cup centre, blade centre), in the tool frame."""
-    if tool == "ladle":
-        bottom, opening = ladle_cup_frame()
-        return bottom + opening * (LADLE_CUP_DEPTH / 2)
-    if tool == "turner":
-        return turner_blade_centre()
-    return np.array([0.0, 0.0, -SPATULA_HANDLE_BELOW_GRIP - SPATULA_BLADE_HALF[2]])
-
-
-def working_end_outline(tool: str) -> np.ndarray:
-    """Points (N, 3) on the outside of the tool's working end, in the tool frame.
-
-    Enough to find its lowest point in any attitude (the cup's rim and bottom edge, the blade's
-    corners), so motions can put that point just above, or pressed onto, the pot's bottom.
-    """
-    if tool == "ladle":
-        bottom, opening = ladle_cup_frame()
-        rot = quat_to_mat(LADLE_CUP_QUAT)
-        rim_radius = LADLE_CUP_RADIUS + LADLE_WALL + LADLE_CUP_DEPTH * math.tan(LADLE_FLARE)
-        out = []
-        for angle in np.linspace(0.0, 2 * math.pi, 36, endpoint=False):
-            radial = rot @ np.array([math.cos(angle), math.sin(angle), 0.0])
-            out.append(bottom + radial * (LADLE_CUP_RADIUS + LADLE_WALL) - opening * LADLE_WALL)
-            out.append(bottom + radial * rim_radius + opening * LADLE_CUP_DEPTH)
-        return np.array(out)
-    if tool == "turner":
-        along, normal = turner_blade_axes()
-        length, width = TURNER_BLADE
-        return np.array([TURNER_BLADE_START + along * s + np.array([x, 0.0, 0.0]) + normal * h
-                         for s in (0.0, length) for x in (-width / 2, width / 2)
-                         for h in (-TURNER_BLADE_HALF_THICKNESS, TURNER_BLADE_HALF_THICKNESS)])
-    sx, sy, sz = SPATULA_BLADE_HALF
-    centre = working_point("spatula")
-    return np.array([centre + np.array([x, y, z]) for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)])
-
-
-def lowest_below_working_point(tool: str, tilt: float, yaw: float = 0.0) -> float:
-    """Height (<= 0) of the tool's lowest point relative to its working point in that attitude."""
-    rotation = tool_rotation(tilt, yaw)
-    return float(np.min((rotation @ (working_end_outline(tool) - working_point(tool)).T)[2]))
-
-
 # --- the rack ----------------------------------------------------------------------------------
 # Each tool hangs by its collar on a fork of two bars that runs along x, open toward the robot:
 # the hand takes the handle from above, lifts the collar off the bars, slides the tool out of the
@@ -386,14 +201,6 @@ def lowest_below_working_point(tool: str, tilt: float, yaw: float = 0.0) -> floa
 
 FORK_BAR_HALF = (0.035, 0.005, 0.004)  # long enough to keep the upright clear of the cup and blade
 FORK_GAP = HANDLE_RADIUS + 0.006  # from the handle's axis to each bar's inner face
-RACK_CLEARANCE = 0.03  # a hanging tool's lowest point above the table
-
-
-def rest_pose(layout: KitchenLayout, tool: str) -> tuple[np.ndarray, np.ndarray]:
-    """(position, rotation) of a tool's frame hanging at its rack place."""
-    x, y = layout.rest_xy(tool)
-    lowest = float(np.min(working_end_outline(tool)[:, 2]))
-    return np.array([x, y, layout.table_height + RACK_CLEARANCE - lowest]), np.eye(3)
 
 
 def _add_rack_place(world: mujoco.MjsBody, layout: KitchenLayout, tool: str) -> None:
@@ -427,7 +234,9 @@ PAD_SOLREF = (0.01, 1.0)
 PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 
 
-def _add_robot(spec: mujoco.MjSpec, layout: KitchenLayout, wrist: tuple[float, float, float] | None = None) -> None:
+def add_robot(spec: mujoco.MjSpec, layout: KitchenLayout, wrist: tuple[float, float, float] | None = None) -> None:
+    """The Nextage Open's torso, head camera, right arm with its servos, gripper and sensors;
+    ``wrist`` (spring N/m, preload N, travel m) adds a compliant slide above the gripper."""
     robot_geom = (ROBOT, ITEM)
     waist = spec.worldbody.add_body(name="waist", pos=[0, 0, layout.waist_height])
     _geom(waist, mujoco.mjtGeom.mjGEOM_BOX, (0.12, 0.16, 0.2), pos=(-0.06, 0, 0.1),
@@ -612,9 +421,9 @@ def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: 
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
 
-    _add_fixtures(spec, layout)
+    add_fixtures(spec, layout)
     wrist = (config.wrist_spring, config.wrist_preload, config.wrist_travel) if config.wrist_spring > 0 else None
-    _add_robot(spec, layout, wrist)
+    add_robot(spec, layout, wrist)
     _add_ladle(spec, rest_pose(layout, "ladle")[0])
     _add_turner(spec, rest_pose(layout, "turner")[0], config.turner_flex)
     _add_spatula(spec, layout.spatula_parking)

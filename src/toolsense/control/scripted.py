@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from .kinematics import ArmIK, IKError, Pose
-from .scene import KitchenLayout, lowest_below_working_point, rest_pose, tool_rotation, working_point
+from ..world.kinematics import ArmIK, IKError, Pose
+from ..world.layout import KitchenLayout
+from ..world.tools import lowest_below_working_point, rest_pose, tool_rotation, working_point
 
 
 @dataclass(frozen=True)
