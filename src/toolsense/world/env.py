@@ -23,7 +23,9 @@ from .config import WorldConfig, world_preset
 from .ingredients import Catalogue, default_catalogue
 from .judge import TrialMonitor
 from .kitchen import ACTION_SIZE, Kitchen, Observation
-from .scene import FINGER_MAX_TRAVEL, NEXTAGE_ARM, KitchenLayout
+from .layout import NEXTAGE_ARM, KitchenLayout
+from .scene import FINGER_MAX_TRAVEL
+from .truth import KitchenTruth
 
 
 class KitchenEnv(gym.Env):
@@ -98,7 +100,7 @@ class KitchenEnv(gym.Env):
 
     def _info(self) -> dict[str, Any]:
         assert self.kitchen is not None
-        info = self.kitchen.ground_truth().as_dict()
+        info = KitchenTruth(self.kitchen).ground_truth().as_dict()
         info["phase"] = "stir" if self._t < self.config.stir_steps else "motion"
         info["step"] = self._t
         info["ingredient"] = self.kitchen.ingredient.name
@@ -141,7 +143,7 @@ class KitchenEnv(gym.Env):
             self._monitor.observe()
         if self._t == self.config.stir_steps:
             self.kitchen.remove_spatula()
-            self._monitor = TrialMonitor(self.kitchen)  # judges the motion part, as every trial is
+            self._monitor = TrialMonitor(KitchenTruth(self.kitchen))  # judges the motion part, as every trial is
         truncated = self._t >= self.config.episode_steps
         info = self._info()
         if truncated and self._monitor is not None:
