@@ -16,7 +16,7 @@ import toolsense  # noqa: F401
 from toolsense.cli import app
 from toolsense.data.episodes import DatasetError, read_episode, write_episode
 from toolsense.data.lerobot import (LOWDIM_FEATURES, TASK, VIDEO_KEY, LerobotExportError, LerobotExportSettings,
-                                    export_lerobot, feature_stats)
+                                    export_lerobot, feature_stats, lerobot_observation)
 from toolsense.data.recording import record_episode
 from toolsense.world import Kitchen, default_catalogue, world_preset
 
@@ -216,3 +216,18 @@ def test_unreadable_datasets_and_occupied_output_folders_are_refused(dataset, tm
     done = runner.invoke(app, ["dataset", "export", str(data), str(tmp_path / "cli"), "--format", "lerobot"])
     assert done.exit_code == 0, done.output
     assert "2 episodes, 30 frames at 10 fps" in done.output and (tmp_path / "cli/meta/info.json").is_file()
+
+
+def test_an_environment_observation_is_fed_under_the_exported_names(dataset):
+    _, out, _, episodes = dataset
+    features = json.loads((out / "meta/info.json").read_text())["features"]
+    episode = episodes[0]
+    t = 3
+    fed = lerobot_observation({key: episode.obs[key][t] for key in ("image", "joints", "grip", "force", "tactile")})
+    assert sorted(fed) == sorted(key for key in features if key.startswith("observation."))
+    for key, value in fed.items():
+        assert list(value.shape) == features[key]["shape"]
+        assert value.dtype == (np.uint8 if features[key]["dtype"] == "video" else np.dtype(features[key]["dtype"]))
+    row = pq.read_table(out / "data/chunk-000/file-000.parquet").slice(t, 1).to_pylist()[0]
+    np.testing.assert_array_equal(fed["observation.state"], np.array(row["observation.state"], np.float32))
+    np.testing.assert_array_equal(fed["observation.force"], np.array(row["observation.force"], np.float32))

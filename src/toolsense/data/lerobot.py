@@ -134,6 +134,17 @@ def episode_frames(episode: Episode, fps: int) -> dict[str, np.ndarray]:
     }
 
 
+def lerobot_observation(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """An observation of ``toolsense/Kitchen-v0`` under the exported feature names, as a LeRobot
+    policy trained on an export is fed (``lerobot.utils.control_utils.predict_action`` takes it)."""
+    return {
+        "observation.state": np.concatenate([obs["joints"], obs["grip"]]).astype(np.float32),
+        "observation.force": np.asarray(obs["force"], dtype=np.float32),
+        "observation.tactile": np.asarray(obs["tactile"], dtype=np.float32),
+        VIDEO_KEY: np.asarray(obs["image"], dtype=np.uint8),
+    }
+
+
 def quantiles(flat: np.ndarray) -> list[np.ndarray]:
     """Each column's QUANTILES as LeRobot's ``RunningQuantileStats`` estimates them from one batch:
     a 5000-bin histogram over the column's range, interpolated within the bin."""
