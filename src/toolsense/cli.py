@@ -392,7 +392,9 @@ def evaluate(
     out: Path = typer.Option(..., help="study folder (created; a rerun resumes it)"),
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
     seeds: int = typer.Option(2, min=1, max=1000, help="seeds per ingredient and amount"),
-    conditions: str = typer.Option("fast,mean", help="per condition: fast | paper (latent search) | mean (no perception) | demonstrator (the scripted ceiling)"),
+    conditions: str = typer.Option("fast,random", help="per condition: fast | paper (latent search) | random (a training "
+                                   "Cs(0) drawn at random: the chance baseline) | mean (the mean latent) | demonstrator "
+                                   "(the scripted ceiling)"),
     preset: str = typer.Option("quick", help="world preset"),
     workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
@@ -483,8 +485,9 @@ def experiment_generalization(
     out: Path = typer.Option(..., help="study folder: records, summary, latent PCA, report.md (a rerun resumes)"),
     preset: str = typer.Option("quick", help="quick (2 seeds) | paper (5 seeds, the paper's) | smoke; also the world"),
     seeds: Optional[int] = typer.Option(None, min=1, max=1000, help="seeds per ingredient (default: the preset's)"),
-    conditions: str = typer.Option("fast,mean,demonstrator",  # generalization.GENERALIZATION_CONDITIONS
-                                   help="fast | paper (latent search) | mean (no perception) | demonstrator (the ceiling)"),
+    conditions: str = typer.Option("fast,random,mean,demonstrator",  # generalization.GENERALIZATION_CONDITIONS
+                                   help="fast | paper (latent search) | random (a training Cs(0) drawn at random) | "
+                                        "mean (the mean latent) | demonstrator (the ceiling)"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients",
                                                     help="your own ingredients (TOML) instead of the untrained ones"),
     workers: int = typer.Option(2, min=1, max=256, help="worker processes"),

@@ -13,7 +13,7 @@ import pytest
 
 import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
-from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings
+from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings, baseline_generator
 from toolsense.perception import SearchSettings
 from toolsense.world import Kitchen, default_catalogue
 
@@ -46,6 +46,24 @@ def test_same_seed_same_trial(setup):
     for record in (first, second):
         record.pop("search_seconds"), record.pop("step_ms")
     assert first == second
+
+
+def test_the_random_baseline_draws_per_trial_and_records_the_draw(setup):
+    """Seeded by the trial: the same trial draws the same training sequence; other ingredients and
+    amounts of the same seed draw independently; the record names the sequence drawn."""
+    model, world, catalogue = setup
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode="random")))
+    record = loop.run(Kitchen(catalogue["rice"], 300, world), seed=5).to_dict()
+    again = loop.run(Kitchen(catalogue["rice"], 300, world), seed=5).to_dict()
+    drawn = record["drawn_training"]
+    assert drawn is not None and drawn == again["drawn_training"]
+    code = model.latent_codes[drawn["index"]]
+    assert record["slow_state"] == list(code.initial_slow_state) and drawn["ingredient"] == code.ingredient
+    fast = ClosedLoop(model, LoopSettings(search=SearchSettings(mode="fast", fast_max_iterations=5)))
+    assert fast.run(Kitchen(catalogue["rice"], 300, world), seed=5).drawn_training is None
+    draws = {baseline_generator(name, amount, 0).integers(48) for name, amount in
+             (("rice", 300), ("rice", 600), ("sesame", 300), ("bacon", 1), ("bread", 2), ("corn", 1))}
+    assert len(draws) > 1  # not one draw for every trial of a seed
 
 
 def test_a_world_whose_camera_does_not_fit_the_model_is_refused(setup):

@@ -11,6 +11,7 @@ from tiny_model import tiny_trained_model
 from toolsense.experiments import evaluate as evaluation
 from toolsense.experiments.evaluate import EvaluateSettings, TrialSpec, evaluate, wilson_interval
 from toolsense.model import save_model
+from toolsense.world import default_catalogue
 from toolsense.world.kitchen import WorldUnstableError
 
 TINY = EvaluateSettings(world_preset="tiny")
@@ -31,6 +32,9 @@ def test_a_study_records_every_trial_resumes_and_repeats_byte_for_byte(model_dir
         assert (result["planned"], result["valid"], result["invalid"]) == (2, 2, 0)
         assert result["seeds"] == [0, 1]
         assert set(result["stages"]) == {"tool_selection", "tool_grasping", "picking_up", "pouring", "success"}
+        kinds = {spec.ingredient: default_catalogue()[spec.ingredient].kind.value for spec in SPECS}
+        assert sum(entry["trials"] for entry in result["per_kind"].values()) == 2
+        assert set(result["per_kind"]) == set(kinds.values())
     mean = [json.loads((tmp_path / "a" / "mean" / f"{s.stem}.json").read_text()) for s in SPECS]
     assert mean[0]["slow_state"] == mean[1]["slow_state"]  # no perception: one Cs(0) for all
     assert "search_seconds" not in mean[0] and "step_ms" not in mean[0]

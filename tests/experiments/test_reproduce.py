@@ -23,12 +23,12 @@ def test_reproduce_runs_every_step_and_a_rerun_changes_nothing(tmp_path):
     assert len(list((tmp_path / "data").glob("*.h5"))) == 4
     assert (tmp_path / "model" / "weights.safetensors").exists()
     summary = json.loads((tmp_path / "eval_trained" / "summary.json").read_text())
-    assert set(summary["conditions"]) == {"fast", "mean", "demonstrator"}
+    assert set(summary["conditions"]) == {"fast", "random", "mean", "demonstrator"}
     assert summary["conditions"]["fast"]["planned"] == 3  # bread 1 and 2 blocks, tofu 1 block
     report = (tmp_path / "report.md").read_text()
     for needle in ("## trained ingredients", "## untrained ingredients", "## Latent space", "## Beside the paper",
                    "71.7 %", "no active perception", "the ceiling", "Wilson", "## Looked at closely",
-                   "nearest training latent (trials)"):
+                   "nearest training latent (trials)", "drawn at random", "block: right tool first / served"):
         assert needle in report, needle
     assert (tmp_path / "stages.png").stat().st_size > 10_000 and (tmp_path / "latent" / "latent_pca.png").exists()
     showcase = tmp_path / "showcase"

@@ -78,6 +78,24 @@ def test_mean_mode_ignores_what_was_sensed(trained):
     assert first.iterations == 0 and first.loss > 0
 
 
+def test_random_mode_plays_a_training_sequences_own_code_drawn_by_the_generator(trained):
+    """The chance baseline: a learned Cs(0), whichever the generator draws, whatever was sensed."""
+    model, sequences = trained
+    table = model.initial_slow_states()
+    observed = generated_from(model, table[0], sequences[0], steps=20)
+    settings = SearchSettings(mode="random")
+    draws = [search_latent(model, observed, settings, rng=np.random.default_rng(seed)) for seed in range(40)]
+    for result in draws:
+        np.testing.assert_array_equal(result.slow_state, table[result.drawn_training].numpy())
+        assert result.iterations == 0 and result.mode == "random"
+    # uniform over the sequences: with 40 draws from the 8 every one comes up (chance of a miss < 0.5 %)
+    assert {result.drawn_training for result in draws} == set(range(len(table)))
+    again = search_latent(model, observed, settings, rng=np.random.default_rng(7))
+    assert again.drawn_training == draws[7].drawn_training  # the same generator draws the same code
+    with pytest.raises(SearchError, match="'random' needs a generator"):
+        search_latent(model, observed, settings)
+
+
 def test_per_modality_balance_weighs_each_modality_the_same(trained):
     """Eq. 8 summed by modality: each modality's weights add up to the same share, and the loss of
     a candidate is the per-modality mean errors' sum, scaled to the number of sensor dimensions."""

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,7 @@ from ..data.media import write_episode_video
 from ..errors import ToolsenseError
 from ..model.mtrnn import mix_feedback
 from ..model.normalize import assemble_io
-from ..model.trained import TrainedModel
+from ..model.trained import LatentCode, TrainedModel
 from ..perception import SearchResult, SearchSettings, search_latent
 from ..world.config import WorldConfig
 from ..world.judge import JudgeSettings, TrialMonitor
@@ -85,6 +86,8 @@ class TrialRecord:
     generation_feedback_rate: float  # alpha of Eq. 4: the share of the network's own prediction in its input
     entry_feedback_rate: float  # ... while re-running the stirring steps from the found Cs(0)
     nearest_training: dict[str, Any]
+    # the ``random`` baseline's drawn training sequence (index, name, ingredient, amount); None otherwise
+    drawn_training: dict[str, Any] | None
     first_tool: str | None
     mean_grip: float
     stages: dict[str, Any]
@@ -180,7 +183,8 @@ class ClosedLoop:
         self.check_world(kitchen.config)
         stirring, stirring_commands = self._stir(kitchen, seed)
         observed = self.io_rows(stirring, stirring_commands)
-        search = search_latent(self.model, observed, self.settings.search)
+        search = search_latent(self.model, observed, self.settings.search,
+                               rng=baseline_generator(kitchen.ingredient.name, kitchen.amount, seed))
         kitchen.remove_spatula()  # the gap
         motion = self._generate_motion(kitchen, search.slow_state, observed, keep_arrays)
         return self._record(kitchen, seed, search, observed, stirring, motion)
@@ -241,6 +245,7 @@ class ClosedLoop:
         """Step 5: the judge's verdict with what the search found and the motion cost."""
         record = motion.monitor.verdict()
         nearest = self.model.latent_codes[search.nearest_training]
+        drawn = None if search.drawn_training is None else self.model.latent_codes[search.drawn_training]
         arrays: dict[str, np.ndarray] = {}
         if motion.kept:
             arrays = {"image": np.stack([o.image for o in stirring] + motion.images),
@@ -257,13 +262,24 @@ class ClosedLoop:
             search_loss=float(search.loss), search_iterations=search.iterations,
             search_seconds=float(search.seconds),
             generation_feedback_rate=float(self.generation_rate), entry_feedback_rate=float(self.entry_rate),
-            nearest_training={"index": nearest.index, "name": nearest.name, "ingredient": nearest.ingredient,
-                              "amount": nearest.amount},
+            nearest_training=_code_entry(nearest),
+            drawn_training=None if drawn is None else _code_entry(drawn),
             first_tool=record.first_tool, mean_grip=float(np.mean(motion.grips)) if motion.grips else 0.0,
             stages=record.to_dict(), step_ms=1000.0 * motion.seconds / max(steps, 1),
             work_tilt_deg=round(float(np.median(motion.working_tilts)), 2) if motion.working_tilts else None,
             arrays=arrays,
         )
+
+
+def baseline_generator(ingredient: str, amount: float, seed: int) -> np.random.Generator:
+    """The ``random`` baseline's generator for one trial: seeded by the trial, so a re-run draws the
+    same training sequence, and by its ingredient and amount, so that the trials of one seed do not
+    all draw the same one."""
+    return np.random.default_rng([int(seed), zlib.crc32(ingredient.encode()), int(round(1000 * amount))])
+
+
+def _code_entry(code: LatentCode) -> dict[str, Any]:
+    return {"index": code.index, "name": code.name, "ingredient": code.ingredient, "amount": code.amount}
 
 
 @dataclass

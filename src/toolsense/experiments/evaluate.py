@@ -1,8 +1,10 @@
 """Closed-loop trials of a trained model, many at once: the measurement behind every experiment.
 
 A study is a list of trials (ingredient, amount, seed) run under one or more *conditions*: the
-latent search that sets Cs(0) — ``fast`` or ``paper`` (active perception) or ``mean`` (the baseline
-without it: the mean training latent, whatever was sensed) — or ``demonstrator``: the scripted
+latent search that sets Cs(0) — ``fast`` or ``paper`` (active perception), ``random`` (the baseline
+without it: a training sequence's Cs(0) drawn at random, seeded by the trial, so the motion is a
+demonstrated one and the tool right by chance) or ``mean`` (the mean training latent, whatever was
+sensed: what an averaged latent does) — or ``demonstrator``: the scripted
 demonstrator on the same trials, the ceiling (it knows the ingredient; the model is not used).
 Every trial writes its record as JSON under ``OUT/<condition>/`` (atomically), so re-running the
 same command skips finished trials and an interrupted study resumes where it stopped. Records
@@ -28,7 +30,7 @@ from ..atomic import atomic_path
 from ..world import default_catalogue, world_preset
 from ..world.judge import STAGES
 
-CONDITIONS = ("fast", "paper", "mean", "demonstrator")
+CONDITIONS = ("fast", "paper", "random", "mean", "demonstrator")
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,7 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                 continue
             timing = {key: record.pop(key) for key in ("search_seconds", "step_ms") if key in record}
             document = {"status": "valid", "condition": condition, "requested_seed": spec.seed, **record,
-                        "invalid_attempts": invalid}
+                        "kind": ingredient.kind.value, "invalid_attempts": invalid}
             break
         if document is None:
             document = {"status": "invalid", "condition": condition, "ingredient": spec.ingredient,
@@ -221,10 +223,17 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                 taken_for = entry.setdefault("nearest_training", {})
                 pair = f"{nearest['ingredient']} {nearest['amount']:g}"
                 taken_for[pair] = taken_for.get(pair, 0) + 1
+        per_kind: dict[str, dict[str, int]] = {}
+        for d in valid:
+            entry = per_kind.setdefault(_kind_of(d), {"trials": 0, "tool_selection": 0, "success": 0})
+            entry["trials"] += 1
+            entry["tool_selection"] += bool(d["stages"]["tool_selection"])
+            entry["success"] += bool(d["stages"]["success"])
         served = [d for d in valid if d["stages"]["success"]]
         summary["conditions"][condition] = {
             "planned": len(specs), "recorded": len(documents), "valid": len(valid),
             "invalid": len(documents) - len(valid), "stages": stages, "per_ingredient": per_ingredient,
+            "per_kind": dict(sorted(per_kind.items())),
             "seeds": sorted({d["requested_seed"] for d in documents}),
             # valid trials that needed another seed because the physics went unstable first
             "reseeded": sum(bool(d.get("invalid_attempts")) for d in valid),
@@ -235,6 +244,13 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                                          and d["stages"].get("bowl_amount", 0.0) < 2 for d in served),
         }
     return summary
+
+
+def _kind_of(document: dict[str, Any]) -> str:
+    """The ingredient's kind; records written before it was recorded tell blocks by their unit."""
+    if "kind" in document:
+        return str(document["kind"])
+    return "block" if document.get("unit") == "blocks" else "grains or liquid"
 
 
 def default_trials(set_name: str, seeds: int, ingredients_file: str | None = None) -> list[TrialSpec]:

@@ -19,7 +19,7 @@ from .evaluate import EvaluateSettings, TrialSpec, default_trials, evaluate, tri
 from .latent import write_latent_experiment
 from .report import write_report
 
-GENERALIZATION_CONDITIONS = ("fast", "mean", "demonstrator")
+GENERALIZATION_CONDITIONS = ("fast", "random", "mean", "demonstrator")
 SEARCH_CONDITIONS = ("fast", "paper")
 
 

@@ -17,7 +17,8 @@ from ..world.judge import STAGES
 CONDITION_NAMES = {
     "fast": "active perception (fast search)",
     "paper": "active perception (paper search)",
-    "mean": "no active perception (Cs(0) = mean training latent)",
+    "random": "no active perception (Cs(0) of a training sequence drawn at random)",
+    "mean": "no active perception (Cs(0) = mean of the training latents, no demonstrated motion)",
     "demonstrator": "scripted demonstrator (the ceiling)",
 }
 # The paper's figures (Saito et al., RA-L 2021, Sec. VI), quoted for comparison.
@@ -71,6 +72,24 @@ def _tolerance_lines(summary: dict[str, Any]) -> list[str]:
                      f"for unstable physics; of {served} served, {result['served_with_spill']} spilled within the "
                      f"tolerance and {result['two_blocks_served_one']} served one of two blocks.")
     return lines + [""] if lines else []
+
+
+def _per_kind(summary: dict[str, Any]) -> list[str]:
+    """Right tool first and served per ingredient kind, one row per condition."""
+    results = {c: r for c, r in summary["conditions"].items() if r.get("per_kind")}
+    kinds = sorted({kind for r in results.values() for kind in r["per_kind"]})
+    if not kinds:
+        return []
+    lines = ["| condition | " + " | ".join(f"{kind}: right tool first / served" for kind in kinds) + " |",
+             "|---|" + "---|" * len(kinds)]
+    for condition, result in results.items():
+        cells = []
+        for kind in kinds:
+            entry = result["per_kind"].get(kind)
+            cells.append(f"{entry['tool_selection']}/{entry['trials']}, {entry['success']}/{entry['trials']}"
+                         if entry else "")
+        lines.append(f"| {CONDITION_NAMES.get(condition, condition)} | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
@@ -173,6 +192,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         seeds = sorted({seed for result in summary["conditions"].values() for seed in result["seeds"]})
         lines += ["", f"Seeds: {', '.join(str(s) for s in seeds)}.", ""]
         lines += _tolerance_lines(summary)
+        lines += _per_kind(summary)
         lines += _per_ingredient(summary, next(iter(summary["conditions"])))
     if summaries:
         lines += ["", "![stage success](stages.png)"]

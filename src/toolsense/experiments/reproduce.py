@@ -100,9 +100,11 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
     progress(f"train: {len(sequences)} sequences ({time.perf_counter() - tick:.0f} s)")
 
     settings = EvaluateSettings(world_preset=chosen.world)
-    # the scripted demonstrator on the same trials is the ceiling; the mean latent, the floor
-    for name, study, trials, conditions in (("trained", trained_study, chosen.trained, ("fast", "mean", "demonstrator")),
-                                            ("untrained", untrained_study, chosen.untrained, ("fast", "demonstrator"))):
+    # the scripted demonstrator on the same trials is the ceiling; a training sequence's Cs(0) drawn
+    # at random, the chance baseline; the mean latent, what an averaged latent does
+    for name, study, trials, conditions in (
+            ("trained", trained_study, chosen.trained, ("fast", "random", "mean", "demonstrator")),
+            ("untrained", untrained_study, chosen.untrained, ("fast", "random", "demonstrator"))):
         tick = time.perf_counter()
         specs = default_trials(trials, chosen.seeds)
         with display.step(f"study of {name} ingredients", len(specs) * len(conditions)) as advance:

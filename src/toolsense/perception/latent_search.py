@@ -12,8 +12,11 @@ over the active perception steps with respect to Cs(0) alone. Two modes:
   improving for ``fast_patience`` iterations. Ten numbers and a smooth loss suit a quasi-Newton
   method: on two training episodes' stirring L-BFGS settled in 0.38 s where Adam took 1.3 s
   (``benchmarks/perception_speed.py``);
-- ``mean``: no search at all, Cs(0) = the mean of the training latents — the baseline *without*
-  active perception: whatever the model then does, it did not learn from what it sensed.
+- ``random``: no search either, Cs(0) = the learned Cs(0) of one training sequence drawn uniformly
+  by the caller's generator — the baseline *without* active perception that still plays a real
+  demonstrated motion, so it takes the right tool about as often as chance;
+- ``mean``: Cs(0) = the mean of the training latents: a point between the learned codes that may
+  stand for no demonstrated motion at all (what an averaged latent does, not a chance baseline).
 
 Eq. 8 sums the squared error over every sensor dimension, so a modality weighs by its number of
 dimensions: with 15 image features, 4 tactile and 6 force values the camera has 15 of the 25, and
@@ -36,7 +39,7 @@ import torch
 from ..errors import ToolsenseError
 from ..model.trained import TrainedModel
 
-MODES = ("paper", "fast", "mean")
+MODES = ("paper", "fast", "random", "mean")
 FAST_OPTIMIZERS = ("lbfgs", "adam")
 SENSOR_BALANCES = ("sum", "per_modality")
 
@@ -86,6 +89,7 @@ class SearchResult:
     seconds: float
     mode: str
     trajectory: list[np.ndarray] = field(default_factory=list)  # Cs(0) every few iterations (Fig. 7)
+    drawn_training: int | None = None  # ``random``: the training sequence whose Cs(0) was drawn
 
     @property
     def nearest_training(self) -> int:
@@ -105,8 +109,11 @@ def sensor_weights(model: TrainedModel, balance: str) -> tuple[float, ...] | Non
 
 
 def search_latent(model: TrainedModel, observations: np.ndarray, settings: SearchSettings = SearchSettings(),
-                  record_every: int = 50) -> SearchResult:
-    """Eq. 8 search over ``observations``: the IO matrix of the perception part, T(0) .. T(t_ap)."""
+                  record_every: int = 50, rng: np.random.Generator | None = None) -> SearchResult:
+    """Eq. 8 search over ``observations``: the IO matrix of the perception part, T(0) .. T(t_ap).
+
+    ``rng`` draws the training sequence of the ``random`` baseline (required there, unused otherwise).
+    """
     observed = np.asarray(observations, dtype=np.float32)
     io_size = model.config.model.io_size
     if observed.ndim != 2 or observed.shape[1] != io_size or observed.shape[0] < 2:
@@ -120,12 +127,19 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
     with torch.no_grad():
         training_losses = model.perception_losses(table, target, weights).cpu().numpy()
     slow = table.shape[1]
-    if settings.mode == "mean":
-        mean = table.mean(dim=0, keepdim=True)
+    if settings.mode in ("mean", "random"):
+        drawn = None
+        if settings.mode == "random":
+            if rng is None:
+                raise SearchError("search settings: mode 'random' needs a generator (rng) to draw with")
+            drawn = int(rng.integers(table.shape[0]))
+            chosen = table[drawn:drawn + 1]
+        else:
+            chosen = table.mean(dim=0, keepdim=True)
         with torch.no_grad():
-            loss = float(model.perception_losses(mean, target, weights)[0])
-        return SearchResult(mean[0].detach().cpu().numpy().copy(), loss, [loss], training_losses, 0,
-                            time.perf_counter() - start, settings.mode)
+            loss = float(model.perception_losses(chosen, target, weights)[0])
+        return SearchResult(chosen[0].detach().cpu().numpy().copy(), loss, [loss], training_losses, 0,
+                            time.perf_counter() - start, settings.mode, drawn_training=drawn)
     if settings.mode == "paper":
         candidates = torch.zeros(1, slow, device=model.device, requires_grad=True)
         iterations, patience = settings.paper_iterations, None
