@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..atomic import atomic_path
-from ..world import default_catalogue, world_preset
+from ..world import Catalogue, default_catalogue, world_preset
 from ..world.judge import STAGES
 
 CONDITIONS = ("fast", "paper", "random", "mean", "demonstrator")
@@ -200,6 +200,7 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
     a study run again with one condition must not drop the others from its summary.
     """
     summary: dict[str, Any] = {"conditions": {}}
+    catalogue = default_catalogue()
     on_disk = tuple(c for c in CONDITIONS if c not in conditions and (out / c).is_dir())
     for condition in (*conditions, *on_disk):
         documents = [d for d in (_read_record(record_path(out, condition, s)) for s in specs) if d is not None]
@@ -225,7 +226,7 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                 taken_for[pair] = taken_for.get(pair, 0) + 1
         per_kind: dict[str, dict[str, int]] = {}
         for d in valid:
-            entry = per_kind.setdefault(_kind_of(d), {"trials": 0, "tool_selection": 0, "success": 0})
+            entry = per_kind.setdefault(_kind_of(d, catalogue), {"trials": 0, "tool_selection": 0, "success": 0})
             entry["trials"] += 1
             entry["tool_selection"] += bool(d["stages"]["tool_selection"])
             entry["success"] += bool(d["stages"]["success"])
@@ -246,11 +247,14 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
     return summary
 
 
-def _kind_of(document: dict[str, Any]) -> str:
-    """The ingredient's kind; records written before it was recorded tell blocks by their unit."""
+def _kind_of(document: dict[str, Any], catalogue: Catalogue) -> str:
+    """The ingredient's kind; for a record written before it was recorded, the catalogue's kind of
+    that name, or for a name the catalogue does not hold, block or not by the record's unit."""
     if "kind" in document:
         return str(document["kind"])
-    return "block" if document.get("unit") == "blocks" else "grains or liquid"
+    if document["ingredient"] in catalogue.names():
+        return catalogue[document["ingredient"]].kind.value
+    return "block" if document.get("unit") == "blocks" else "granular or liquid"
 
 
 def default_trials(set_name: str, seeds: int, ingredients_file: str | None = None) -> list[TrialSpec]:
