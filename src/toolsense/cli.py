@@ -392,9 +392,10 @@ def evaluate(
     out: Path = typer.Option(..., help="study folder (created; a rerun resumes it)"),
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
     seeds: int = typer.Option(2, min=1, max=1000, help="seeds per ingredient and amount"),
-    conditions: str = typer.Option("fast,random", help="per condition: fast | paper (latent search) | random (a training "
-                                   "Cs(0) drawn at random: the chance baseline) | mean (the mean latent) | demonstrator "
-                                   "(the scripted ceiling)"),
+    conditions: str = typer.Option("fast,random", help="per condition: fast | paper (latent search) | fast_from_zero | "
+                                   "fast_from_random (the fast search not started at the learned codes) | random (a "
+                                   "training Cs(0) drawn at random: the chance baseline) | mean (the mean latent) | "
+                                   "demonstrator (the scripted ceiling)"),
     preset: str = typer.Option("quick", help="world preset"),
     workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),

@@ -114,3 +114,14 @@ def test_a_world_the_model_cannot_see_is_refused_before_any_trial(model_dir, tmp
     with pytest.raises(LoopError, match="do not reduce"):
         evaluate(model_dir, tmp_path / "study", SPECS, ("fast",), workers=1, settings=TINY)
     assert not (tmp_path / "study").exists()
+
+
+def test_every_model_condition_names_a_search():
+    for condition in evaluation.CONDITIONS:
+        if condition == "demonstrator":
+            continue
+        settings = evaluation.search_settings(condition, "per_modality")
+        assert settings.sensor_balance == "per_modality" and condition.startswith(settings.mode)
+    assert evaluation.search_settings("fast").fast_start == "learned"
+    assert evaluation.search_settings("fast_from_zero").fast_start == "zero"
+    assert evaluation.search_settings("fast_from_random").fast_start == "random"

@@ -57,6 +57,8 @@ def test_bad_settings_and_observations_are_refused(trained):
     model, _ = trained
     with pytest.raises(SearchError, match="'mode'"):
         SearchSettings(mode="guess")
+    with pytest.raises(SearchError, match="'fast_start'"):
+        SearchSettings(fast_start="anywhere")
     with pytest.raises(SearchError, match="'fast_optimizer'"):
         SearchSettings(fast_optimizer="newton")
     with pytest.raises(SearchError, match="'sensor_balance'"):
@@ -94,6 +96,24 @@ def test_random_mode_plays_a_training_sequences_own_code_drawn_by_the_generator(
     assert again.drawn_training == draws[7].drawn_training  # the same generator draws the same code
     with pytest.raises(SearchError, match="'random' needs a generator"):
         search_latent(model, observed, settings)
+
+
+@pytest.mark.parametrize("start", ["zero", "random"])
+def test_fast_search_from_zero_or_random_points_finds_the_family_without_the_learned_codes(trained, start):
+    model, sequences = trained
+    table = model.initial_slow_states()
+    truth = 0.75 * table[0] + 0.25 * table[2]
+    observed = generated_from(model, truth, sequences[0], steps=20)
+    settings = SearchSettings(mode="fast", fast_start=start, random_starts=8)
+    result = search_latent(model, observed, settings, rng=np.random.default_rng(3))
+    # no learned code among the starting points: the first evaluation is not a training code's loss
+    assert result.loss_curve[0] not in set(result.training_losses.tolist())
+    assert result.loss < 0.2 * result.loss_curve[0] and result.nearest_training in (0, 2, 4, 6)
+    again = search_latent(model, observed, settings, rng=np.random.default_rng(3))
+    np.testing.assert_array_equal(result.slow_state, again.slow_state)  # the same draw, the same search
+    if start == "random":
+        with pytest.raises(SearchError, match="fast_start 'random' needs a generator"):
+            search_latent(model, observed, settings)
 
 
 def test_per_modality_balance_weighs_each_modality_the_same(trained):

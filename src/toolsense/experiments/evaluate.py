@@ -24,13 +24,25 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from ..atomic import atomic_path
 from ..world import Catalogue, default_catalogue, world_preset
 from ..world.judge import STAGES
 
-CONDITIONS = ("fast", "paper", "random", "mean", "demonstrator")
+if TYPE_CHECKING:
+    from ..perception import SearchSettings
+
+CONDITIONS = ("fast", "fast_from_zero", "fast_from_random", "paper", "random", "mean", "demonstrator")
+
+
+def search_settings(condition: str, sensor_balance: str = "sum") -> SearchSettings:
+    """The latent search a model condition runs: ``fast_from_zero`` and ``fast_from_random`` are the
+    ``fast`` search started where the paper's starts, or from random points, not the learned codes."""
+    from ..perception import SearchSettings  # torch: only where trials run
+
+    mode, _, start = condition.partition("_from_")
+    return SearchSettings(mode=mode, fast_start=start or "learned", sensor_balance=sensor_balance)
 
 
 @dataclass(frozen=True)
@@ -79,7 +91,6 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
     from ..control.closed_loop import ClosedLoop, LoopSettings
     from ..control.demonstrator import demonstration_trial
     from ..model import load_model
-    from ..perception import SearchSettings
     from ..world import Kitchen
     from ..world.kitchen import WorldUnstableError
 
@@ -96,7 +107,7 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                     "choices": choices.to_dict() if choices is not None else None}
     else:
         model = load_model(model_dir)
-        loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode=condition, sensor_balance=settings.sensor_balance),
+        loop = ClosedLoop(model, LoopSettings(search=search_settings(condition, settings.sensor_balance),
                                               generation_feedback_rate=settings.generation_feedback_rate,
                                               entry_feedback_rate=settings.entry_feedback_rate))
         kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=model.config.model.modalities.image))

@@ -16,6 +16,8 @@ from ..world.judge import STAGES
 
 CONDITION_NAMES = {
     "fast": "active perception (fast search)",
+    "fast_from_zero": "active perception (fast search from Cs(0) = 0)",
+    "fast_from_random": "active perception (fast search from random points)",
     "paper": "active perception (paper search)",
     "random": "no active perception (Cs(0) of a training sequence drawn at random)",
     "mean": "no active perception (Cs(0) = mean of the training latents, no demonstrated motion)",

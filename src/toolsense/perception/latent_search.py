@@ -41,6 +41,7 @@ from ..model.trained import TrainedModel
 
 MODES = ("paper", "fast", "random", "mean")
 FAST_OPTIMIZERS = ("lbfgs", "adam")
+FAST_STARTS = ("learned", "zero", "random")
 SENSOR_BALANCES = ("sum", "per_modality")
 
 
@@ -54,6 +55,11 @@ class SearchSettings:
     paper_iterations: int = 10_000
     paper_learning_rate: float = 1e-3
     fast_candidates: int = 4
+    # where ``fast`` starts: "learned", the best-explaining training codes (a nearest-training prior);
+    # "zero", Cs(0) = 0 as the paper's search; "random", ``random_starts`` points drawn uniformly in
+    # the box the learned codes span, refined together in one batch (the caller's generator draws)
+    fast_start: str = "learned"
+    random_starts: int = 16
     fast_optimizer: str = "lbfgs"
     fast_learning_rate: float = 0.05  # Adam's step (L-BFGS takes its own along its line search)
     fast_max_iterations: int = 400  # loss evaluations at most (either optimiser)
@@ -67,10 +73,13 @@ class SearchSettings:
         if self.fast_optimizer not in FAST_OPTIMIZERS:
             raise SearchError(f"search settings: field 'fast_optimizer': expected one of {FAST_OPTIMIZERS}, "
                               f"got {self.fast_optimizer!r}")
+        if self.fast_start not in FAST_STARTS:
+            raise SearchError(f"search settings: field 'fast_start': expected one of {FAST_STARTS}, "
+                              f"got {self.fast_start!r}")
         if self.sensor_balance not in SENSOR_BALANCES:
             raise SearchError(f"search settings: field 'sensor_balance': expected one of {SENSOR_BALANCES}, "
                               f"got {self.sensor_balance!r}")
-        for name in ("paper_iterations", "fast_candidates", "fast_max_iterations", "fast_patience"):
+        for name in ("paper_iterations", "fast_candidates", "random_starts", "fast_max_iterations", "fast_patience"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise SearchError(f"search settings: field {name!r}: expected a positive integer, got {value!r}")
@@ -97,6 +106,21 @@ class SearchResult:
         return int(np.argmin(self.training_losses))
 
 
+def _fast_starts(table: torch.Tensor, training_losses: np.ndarray, settings: SearchSettings,
+                 rng: np.random.Generator | None) -> torch.Tensor:
+    """The ``fast`` search's starting points, (candidates, slow), by ``settings.fast_start``."""
+    if settings.fast_start == "learned":
+        best = np.argsort(training_losses)[: settings.fast_candidates]
+        return table[torch.as_tensor(best, device=table.device)].detach().clone()
+    if settings.fast_start == "zero":
+        return torch.zeros(1, table.shape[1], dtype=table.dtype, device=table.device)
+    if rng is None:
+        raise SearchError("search settings: fast_start 'random' needs a generator (rng) to draw with")
+    low, high = (table.min(dim=0).values.detach().cpu().numpy(), table.max(dim=0).values.detach().cpu().numpy())
+    points = rng.uniform(low, high, size=(settings.random_starts, table.shape[1]))
+    return torch.as_tensor(points, dtype=table.dtype, device=table.device)
+
+
 def sensor_weights(model: TrainedModel, balance: str) -> tuple[float, ...] | None:
     """Weights of ``model.config.model.sensor_indices`` in Eq. 8 (None: 1 each, the paper's sum)."""
     if balance == "sum":
@@ -112,7 +136,8 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
                   record_every: int = 50, rng: np.random.Generator | None = None) -> SearchResult:
     """Eq. 8 search over ``observations``: the IO matrix of the perception part, T(0) .. T(t_ap).
 
-    ``rng`` draws the training sequence of the ``random`` baseline (required there, unused otherwise).
+    ``rng`` draws the training sequence of the ``random`` baseline and the starting points of a
+    ``fast`` search from random starts (required there, unused otherwise).
     """
     observed = np.asarray(observations, dtype=np.float32)
     io_size = model.config.model.io_size
@@ -144,8 +169,7 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
         candidates = torch.zeros(1, slow, device=model.device, requires_grad=True)
         iterations, patience = settings.paper_iterations, None
     else:
-        best = np.argsort(training_losses)[: settings.fast_candidates]
-        candidates = table[torch.as_tensor(best, device=model.device)].clone().requires_grad_(True)
+        candidates = _fast_starts(table, training_losses, settings, rng).requires_grad_(True)
         iterations, patience = settings.fast_max_iterations, settings.fast_patience
     curve: list[float] = []
     trajectory: list[np.ndarray] = []
@@ -164,7 +188,11 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
         return value
 
     if settings.mode == "fast" and settings.fast_optimizer == "lbfgs":
-        start_total = float(training_losses[best].sum())
+        if settings.fast_start == "learned":  # the scores already computed, as the tolerance has always used
+            start_total = float(np.sort(training_losses)[: settings.fast_candidates].sum())
+        else:
+            with torch.no_grad():
+                start_total = float(model.perception_losses(candidates, target, weights).sum())
         lbfgs = torch.optim.LBFGS([candidates], lr=1.0, max_iter=iterations, max_eval=iterations,
                                   tolerance_change=settings.fast_tolerance * start_total, history_size=10,
                                   line_search_fn="strong_wolfe")
