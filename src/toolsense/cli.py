@@ -465,6 +465,9 @@ def _step_progress() -> Iterator[tuple[Callable[[str], None], StepDisplay]]:
             bars.update(task, total=total or 1, completed=total or 1)  # what was done before counts too
 
         def training(event: ProgressEvent) -> None:
+            if event.note is not None:
+                line(f"  {event.note}")
+                return
             if event.stage not in stages:
                 stages[event.stage] = bars.add_task(f"  {event.stage}", total=event.total, loss="")
             bars.update(stages[event.stage], completed=event.completed,

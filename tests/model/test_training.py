@@ -10,6 +10,7 @@ import torch
 
 from toolsense.model.checkpoint import load_model
 from toolsense.model.config import Modalities
+from toolsense.model.mtrnn import MTRNN
 from toolsense.model.presets import preset
 from toolsense.model.sequences import SequenceFormatError
 from toolsense.model.training import (ProgressEvent, TrainingStateError, annealed_learning_rate,
@@ -247,11 +248,44 @@ def test_malformed_sequences_are_refused(tmp_path, make_sequences) -> None:
         train_model([], config, tmp_path)
 
 
+def test_the_mtrnn_runs_at_the_faster_thread_count_which_changes_nothing(tmp_path, make_sequences) -> None:
+    """The MTRNN's thread count is chosen by timing, so it must not change the result: the gradient
+    at the quick preset's sizes and a whole tiny MTRNN training come out bit for bit the same at 1
+    and 2 threads."""
+    before = torch.get_num_threads()
+    config = preset("quick").model
+    mtrnn = MTRNN(config.io_size, config.mtrnn, generator=torch.Generator().manual_seed(1))
+    targets = torch.rand(48, 434, config.io_size, generator=torch.Generator().manual_seed(0)) * 1.8 - 0.9
+    gradients = []
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        slow = torch.zeros(48, config.mtrnn.slow_size, requires_grad=True)
+        mtrnn.weight.grad = None
+        mtrnn.sequence_losses(slow, targets, 0.9).sum().backward()
+        gradients.append((mtrnn.weight.grad.clone(), slow.grad.clone()))
+    assert all(torch.equal(a, b) for a, b in zip(*gradients))
+
+    # without images (the CAE's convolutions are another matter: they follow the process's count)
+    tiny = preset("tiny", Modalities(image=False, force=True, tactile=True))
+    sequences = make_sequences(tiny.model.cae, per_family=2, length=20)
+    models, notes = [], []
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        events: list[ProgressEvent] = []
+        models.append(train_model(sequences, tiny, tmp_path / f"threads{threads}", events.append))
+        notes.append([e.note for e in events if e.note is not None])
+    torch.set_num_threads(before)
+    assert notes[0] == [] and len(notes[1]) == 1 and notes[1][0].startswith("mtrnn: ")  # it says what it chose
+    assert torch.get_num_threads() == before
+    assert torch.equal(models[0].mtrnn.weight, models[1].mtrnn.weight) and models[0].curves == models[1].curves
+
+
 def test_rich_progress_accepts_events() -> None:
     with rich_progress() as callback:
         callback(ProgressEvent("cae", 1, 2, 0.5))
         callback(ProgressEvent("cae", 2, 2, 0.25))
         callback(ProgressEvent("encode", 1, 1))
+        callback(ProgressEvent("threads", 0, 5, note="mtrnn: 1 CPU thread (70 ms per gradient, against 190 at 2)"))
 
 
 def test_input_noise_falls_on_the_chosen_blocks_and_leaves_the_targets_clean() -> None:

@@ -48,6 +48,7 @@ class ProgressEvent:
     completed: int
     total: int
     loss: float | None = None
+    note: str | None = None  # a line to print once (stage "threads": the CPU threads a stage chose)
 
 
 ProgressCallback = Callable[[ProgressEvent], None]
@@ -176,6 +177,9 @@ def rich_progress() -> Iterator[ProgressCallback]:
         tasks: dict[str, int] = {}
 
         def callback(event: ProgressEvent) -> None:
+            if event.note is not None:
+                bars.console.print(event.note)
+                return
             if event.stage not in tasks:
                 tasks[event.stage] = bars.add_task(event.stage, total=event.total, loss="")
             loss = "" if event.loss is None else f"loss {event.loss:.3g}"
@@ -411,6 +415,22 @@ def _train_mtrnn(targets: Tensor, step_weights: Tensor | None, config: RunConfig
     if step_weights is not None:
         step_weights = step_weights.to(device=device, dtype=targets.dtype)
     noise_scale = input_noise_scale(config.model, train).to(device)
+
+    def gradient() -> None:  # one epoch's loss and gradient without the update: what the choice times
+        mtrnn.sequence_losses(slow_table, targets, mtrnn_config.feedback_rate_train, io_weights, step_weights,
+                              fed).sum().backward()
+
+    with _fastest_threads(gradient, device, report, "mtrnn", start, train.mtrnn_epochs):
+        _mtrnn_epochs(mtrnn, slow_table, optimizer, state, curve, targets, fed, step_weights, io_weights,
+                      noise_scale, values_per_epoch, start, config, report)
+    return mtrnn, slow_table.detach(), curve
+
+
+def _mtrnn_epochs(mtrnn: MTRNN, slow_table: Tensor, optimizer: torch.optim.Optimizer, state: _StageState,
+                  curve: _Curve, targets: Tensor, fed: Tensor | None, step_weights: Tensor | None,
+                  io_weights: Tensor, noise_scale: Tensor, values_per_epoch: int, start: int, config: RunConfig,
+                  report: ProgressCallback) -> None:
+    train, mtrnn_config = config.train, config.model.mtrnn
     for epoch in range(start, train.mtrnn_epochs):
         for group in optimizer.param_groups:  # a function of the epoch alone, so a resumed run matches
             group["lr"] = annealed_learning_rate(train, epoch)
@@ -429,4 +449,34 @@ def _train_mtrnn(targets: Tensor, step_weights: Tensor | None, config: RunConfig
                    "latent.initial_slow_states": slow_table}
         state.save_if_due(epoch + 1, epoch + 1 == train.mtrnn_epochs, modules, optimizer, curve)
         report(ProgressEvent("mtrnn", epoch + 1, train.mtrnn_epochs, curve.per_value[-1]))
-    return mtrnn, slow_table.detach(), curve
+
+
+@contextlib.contextmanager
+def _fastest_threads(gradient: Callable[[], None], device: torch.device, report: ProgressCallback, stage: str,
+                     completed: int, total: int) -> Iterator[None]:
+    """Run the stage at the CPU thread count (1 or all torch may use) that computes ``gradient``
+    fastest now, and say which. With another process on the second core one thread is several
+    times faster than two; alone, two are faster. The count does not change the result: the
+    recurrence's products split over rows, not over the sums (tests/model/test_training.py checks
+    the gradients bit for bit)."""
+    threads = torch.get_num_threads()
+    if device.type != "cpu" or threads == 1 or completed >= total:
+        yield
+        return
+    seconds: dict[int, float] = {1: math.inf, threads: math.inf}
+    for _ in range(2):  # alternating rounds, the minimum of each: the machine's load drifts
+        for count in seconds:
+            torch.set_num_threads(count)
+            tick = time.perf_counter()
+            gradient()
+            seconds[count] = min(seconds[count], time.perf_counter() - tick)
+    chosen = min(seconds, key=seconds.__getitem__)
+    other = next(count for count in seconds if count != chosen)
+    report(ProgressEvent("threads", completed, total, None, note=(
+        f"{stage}: {chosen} CPU thread{'s' if chosen > 1 else ''} ({1000 * seconds[chosen]:.0f} ms per "
+        f"gradient, against {1000 * seconds[other]:.0f} at {other})")))
+    torch.set_num_threads(chosen)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
