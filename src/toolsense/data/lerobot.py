@@ -1,7 +1,7 @@
 """Export a dataset folder in LeRobot's dataset format v3.0, so LeRobot's policies train on it.
 
 The layout, column types and ``meta/info.json`` follow LeRobot's own writer (``lerobot.datasets``,
-``CODEBASE_VERSION = "v3.0"``, lerobot 0.4 and later; see docs/dataset.md)::
+``CODEBASE_VERSION = "v3.0"``, as lerobot 0.4.4 writes and reads it; see docs/dataset.md)::
 
     meta/info.json                                   schema, fps, totals, path templates
     meta/stats.json                                  per-feature statistics (normalisation)
@@ -122,7 +122,7 @@ def _hf_features() -> dict[str, Any]:
     return {"info": {"features": out}}
 
 
-def episode_frames(episode: Episode, fps: int) -> dict[str, np.ndarray]:
+def episode_frames(episode: Episode) -> dict[str, np.ndarray]:
     """One episode's LeRobot columns (without the index columns): observation t beside command t + 1."""
     frames = episode.steps - 1
     obs = episode.obs
@@ -334,7 +334,7 @@ def export_lerobot(folder: str | Path, out: str | Path,
                     raise LerobotExportError(f"{path}: {here[0]}x{here[1]} frames at {here[2]} Hz, the episodes "
                                              f"before it have {shape[0]}x{shape[1]} at {shape[2]} Hz")
                 height, width, fps = shape
-                columns = episode_frames(episode, fps)
+                columns = episode_frames(episode)
                 length = len(columns["action"])
                 frame_index = np.arange(length, dtype=np.int64)
                 indices = {
