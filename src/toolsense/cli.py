@@ -167,6 +167,19 @@ dataset_app = typer.Typer(no_args_is_help=True, help="Inspect a folder of record
 app.add_typer(dataset_app, name="dataset")
 
 
+BACKEND_OPTION = typer.Option("local", help="where the trials run: local (--workers processes) | ray (a Ray "
+                              "cluster; pip install \"toolsense[ray]\"; the output folder on a file system every node sees)")
+ADDRESS_OPTION = typer.Option(None, help="with --backend ray: the cluster's address (auto | ray://HOST:10001); "
+                              "default: a Ray instance started on this machine")
+
+
+def _backend(kind: str, address: Optional[str]):
+    """The ``--backend``/``--address`` pair as a ``Backend``, or a one-line refusal."""
+    from .experiments.pool import Backend
+
+    return Backend(kind, address)
+
+
 @app.command()
 def collect(
     out: Path = typer.Option(..., help="dataset folder (created; a rerun resumes it)"),
@@ -183,6 +196,8 @@ def collect(
                                       "demonstrator corrects what it sees of it (its command is the one recorded)"),
     recovery_gain: float = typer.Option(0.5, min=0.0, max=1.0, help="with --joint-error: the fraction of the arm's "
                                         "deviation from its plan the demonstrator corrects each step"),
+    backend: str = BACKEND_OPTION,
+    address: Optional[str] = ADDRESS_OPTION,
 ) -> None:
     """Record the training demonstrations (paper: 6 ingredients x 2 amounts x 4 repetitions)."""
     import dataclasses
@@ -205,13 +220,14 @@ def collect(
         settings = dataclasses.replace(settings, joint_error=joint_error,
                                        tracking=TrackingSettings(proportional=recovery_gain))
     file = _ingredient_file(ingredients_file)
+    pool = _backend(backend, address)
     total = len(plan_specs(settings, file))
     _output_folder(out)
     start = time.perf_counter()
     with Progress() as progress:
         task = progress.add_task("collecting", total=total)
         report = run_collect(out, settings, workers=workers, ingredients_file=file,
-                             progress=lambda name: progress.advance(task))
+                             progress=lambda name: progress.advance(task), backend=pool)
         progress.update(task, completed=total)
     typer.echo(f"{report.kept} recorded, {report.skipped} already complete, {report.retries} retried trials "
                f"({report.invalid} of them with unstable physics), {len(report.failed)} given up, "
@@ -401,6 +417,8 @@ def evaluate(
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
     feedback_rate: Optional[float] = FEEDBACK_RATE_OPTION,
     sensor_balance: str = SENSOR_BALANCE_OPTION,
+    backend: str = BACKEND_OPTION,
+    address: Optional[str] = ADDRESS_OPTION,
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
@@ -409,6 +427,7 @@ def evaluate(
 
     _check_sensor_balance(sensor_balance)
     chosen = _conditions(conditions)
+    pool = _backend(backend, address)
     file = _ingredient_file(ingredients_file)
     world_preset(preset)
     load_model(model)  # refuse a bad model folder here, not in every worker
@@ -418,7 +437,7 @@ def evaluate(
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
-                               ingredients_file=file, progress=progress)
+                               ingredients_file=file, progress=progress, backend=pool)
     for condition, result in summary["conditions"].items():
         stages = result["stages"]
         cells = ", ".join(f"{stage} {stages[stage]['successes']}/{result['valid']}" for stage in stages)

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import functools
 import json
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -27,6 +25,7 @@ from ..data.recording import MotionPlanner, record_episode
 from ..world import Kitchen, default_catalogue, world_preset
 from ..world.kinematics import IKError
 from ..world.kitchen import WorldUnstableError
+from .pool import Backend, run_groups
 
 
 @dataclass(frozen=True)
@@ -159,8 +158,10 @@ class CollectReport:
 
 def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ingredients_file: str | None = None,
             planner_factory: PlannerFactory | None = None,
-            progress: Callable[[str], None] | None = None) -> CollectReport:
+            progress: Callable[[str], None] | None = None, backend: Backend = Backend()) -> CollectReport:
     """Record every planned episode into ``out`` (resumable); returns what was kept and retried.
+
+    ``backend``: local processes (``workers``) or a Ray cluster (``toolsense.experiments.pool``).
 
     ``planner_factory`` (default: the scripted demonstrator, perturbed as ``settings`` say) makes
     each trial's ``MotionPlanner`` from the kitchen and the trial's generator.
@@ -183,23 +184,18 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
         else:
             todo.setdefault(spec.group, []).append(spec)
     groups = list(todo.values())
-    if groups:
-        # spawn, not fork: each worker opens its own OpenGL context for the camera
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(groups))), mp_context=context) as pool:
-            futures = [pool.submit(_collect_group, group, settings, str(out), ingredients_file, planner_factory)
-                       for group in groups]
-            for future in as_completed(futures):
-                for result in future.result():
-                    report.episodes.append(result)
-                    report.retries += result["attempts"] - 1 if result["kept"] else result["attempts"]
-                    report.invalid += result["invalid"]
-                    if result["kept"]:
-                        report.kept += 1
-                    else:
-                        report.failed.append(result["name"])
-                    if progress is not None:
-                        progress(result["name"])
+    arguments = [(group, settings, str(out), ingredients_file, planner_factory) for group in groups]
+    for results in run_groups(_collect_group, arguments, workers=workers, backend=backend):
+        for result in results:
+            report.episodes.append(result)
+            report.retries += result["attempts"] - 1 if result["kept"] else result["attempts"]
+            report.invalid += result["invalid"]
+            if result["kept"]:
+                report.kept += 1
+            else:
+                report.failed.append(result["name"])
+            if progress is not None:
+                progress(result["name"])
     _write_manifest(out, settings, specs, report)
     return report
 

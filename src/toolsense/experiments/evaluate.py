@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
@@ -29,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Callable
 from ..atomic import atomic_path
 from ..world import Catalogue, default_catalogue, world_preset
 from ..world.judge import STAGES
+from .pool import Backend, run_groups
 
 if TYPE_CHECKING:
     from ..perception import SearchSettings
@@ -84,8 +83,11 @@ def _read_record(path: Path) -> dict[str, Any] | None:
 
 
 def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings: EvaluateSettings, out: str,
-               ingredients_file: str | None) -> list[dict[str, Any]]:
-    """Worker: one (condition, ingredient, amount) group; loads the model and builds the kitchen once."""
+               ingredients_file: str | None, figures: bool = False) -> list[dict[str, Any]]:
+    """Worker: one (condition, ingredient, amount) group; loads the model and builds the kitchen once.
+
+    ``figures``: each valid trial also gets its picture (``trial_figure``) beside its record; the
+    camera then renders for every condition, which changes no record (tested)."""
     import torch
 
     from ..control.closed_loop import ClosedLoop, LoopSettings
@@ -93,37 +95,43 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
     from ..model import load_model
     from ..world import Kitchen
     from ..world.kitchen import WorldUnstableError
+    from .trial_figure import ObservationKeeper, trial_figure
 
     torch.set_num_threads(1)
     ingredient = default_catalogue(ingredients_file)[specs[0].ingredient]
     world = world_preset(settings.world_preset)
     if condition == "demonstrator":
-        kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=False))
+        kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=figures))
 
-        def run(seed: int) -> dict[str, Any]:
-            record, choices = demonstration_trial(kitchen, seed)
-            return {"ingredient": record.ingredient, "amount": record.amount, "unit": record.unit, "seed": seed,
-                    "first_tool": record.first_tool, "stages": record.to_dict(),
-                    "choices": choices.to_dict() if choices is not None else None}
+        def run(seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+            keeper = ObservationKeeper(kitchen) if figures else None
+            record, choices = demonstration_trial(kitchen, seed, on_step=keeper)
+            return ({"ingredient": record.ingredient, "amount": record.amount, "unit": record.unit, "seed": seed,
+                     "first_tool": record.first_tool, "stages": record.to_dict(),
+                     "choices": choices.to_dict() if choices is not None else None},
+                    keeper.arrays() if keeper is not None else {})
     else:
         model = load_model(model_dir)
         loop = ClosedLoop(model, LoopSettings(search=search_settings(condition, settings.sensor_balance),
                                               generation_feedback_rate=settings.generation_feedback_rate,
                                               entry_feedback_rate=settings.entry_feedback_rate))
-        kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=model.config.model.modalities.image))
+        kitchen = Kitchen(ingredient, specs[0].amount,
+                          world.replace(render=figures or model.config.model.modalities.image))
 
-        def run(seed: int) -> dict[str, Any]:
-            return loop.run(kitchen, seed).to_dict()
+        def run(seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+            trial = loop.run(kitchen, seed, keep_arrays=figures)
+            return trial.to_dict(), trial.arrays
 
     results = []
     for spec in specs:
         invalid: list[dict[str, Any]] = []
         document: dict[str, Any] | None = None
         timing: dict[str, float] = {}
+        arrays: dict[str, Any] = {}
         for retry in range(settings.invalid_retries + 1):
             seed = spec.seed + retry * settings.seed_stride
             try:
-                record = run(seed)
+                record, arrays = run(seed)
             except WorldUnstableError as error:
                 invalid.append({"seed": seed, "reason": str(error)})
                 continue
@@ -136,6 +144,9 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                         "amount": spec.amount, "requested_seed": spec.seed, "invalid_attempts": invalid}
         with atomic_path(record_path(Path(out), condition, spec)) as tmp:
             tmp.write_text(json.dumps(document, indent=2, sort_keys=True))
+        if figures and document["status"] == "valid":
+            trial_figure(document, arrays, record_path(Path(out), condition, spec).with_suffix(".png"),
+                         world.stir_steps, world.control_hz)
         results.append({"document": document, "timing": timing})
     kitchen.close()
     return results
@@ -143,8 +154,15 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
 
 def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], conditions: tuple[str, ...] = ("fast",),
              *, workers: int = 2, settings: EvaluateSettings = EvaluateSettings(), ingredients_file: str | None = None,
-             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run every (condition, trial) not yet recorded under ``out``; return and write the summary."""
+             progress: Callable[[str], None] | None = None, backend: Backend = Backend(),
+             figures: bool = False) -> dict[str, Any]:
+    """Run every (condition, trial) not yet recorded under ``out``; return and write the summary.
+
+    ``figures``: every valid trial run now also gets its picture, ``OUT/<condition>/<stem>.png``
+    (`toolsense.experiments.trial_figure`); trials recorded by an earlier run get none.
+
+    ``backend``: where the groups of trials run (``toolsense.experiments.pool``): ``workers`` local
+    processes, or a Ray cluster; the records are the same either way."""
     out = Path(out)
     for condition in conditions:
         if condition not in CONDITIONS:
@@ -160,19 +178,15 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
             if _read_record(record_path(out, condition, spec)) is None:
                 groups.setdefault((condition, spec.ingredient, spec.amount), []).append(spec)
     timings: list[dict[str, float]] = []
-    if groups:
-        # spawn, not fork: each worker opens its own OpenGL context for the camera
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(groups))), mp_context=context) as pool:
-            futures = [pool.submit(_run_group, str(model_dir), condition, group, settings, str(out), ingredients_file)
-                       for (condition, _, _), group in groups.items()]
-            for future in as_completed(futures):
-                for result in future.result():
-                    timings.append(result["timing"])
-                    if progress is not None:
-                        document = result["document"]
-                        progress(f"{document['condition']} {document['ingredient']} {document['amount']:g} "
-                                 f"seed {document['requested_seed']}: {_outcome(document)}")
+    arguments = [(str(model_dir), condition, group, settings, str(out), ingredients_file, figures)
+                 for (condition, _, _), group in groups.items()]
+    for results in run_groups(_run_group, arguments, workers=workers, backend=backend):
+        for result in results:
+            timings.append(result["timing"])
+            if progress is not None:
+                document = result["document"]
+                progress(f"{document['condition']} {document['ingredient']} {document['amount']:g} "
+                         f"seed {document['requested_seed']}: {_outcome(document)}")
     summary = summarise(out, specs, conditions)
     if timings:
         valid = [t for t in timings if t]
