@@ -136,3 +136,25 @@ def test_reproduce_shows_its_steps_as_bars_and_plain_lines_without_a_terminal(tm
     bars = {line.split()[0]: line for line in lines[2:-1]}
     assert "4/4" in bars["collect"] and "1/1" in bars["train"] and "loss 0.0123" in bars["mtrnn"]
     assert lines[-1] == f"report: {tmp_path / 'report.md'}"
+
+
+def test_a_reader_that_stops_early_ends_the_command_quietly():
+    """``toolsense ingredients | head -c 10``: no error line, the exit status of a program the pipe ended."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    command = [sys.executable, "-c", "from toolsense.cli import main; main()", "ingredients"]
+    process = subprocess.Popen(command, stdout=write, stderr=subprocess.PIPE)
+    os.close(write)
+    os.close(read)  # the reader is gone before anything is written
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode in (0, 141) and b"error" not in stderr and b"Traceback" not in stderr, stderr
+
+
+def test_one_block_is_said_in_the_singular():
+    from toolsense.world.ingredients import amount_text
+
+    assert [amount_text(1, "blocks"), amount_text(2, "blocks"), amount_text(600, "ml")] == [
+        "1 block", "2 blocks", "600 ml"]

@@ -37,6 +37,11 @@ class _OneLineErrors(TyperGroup):
             _fail(f"unstable simulation (trial invalid): {error}")
         except ToolsenseError as error:
             _fail(str(error))
+        except BrokenPipeError:  # the reader stopped early (``toolsense ingredients | head``): stop quietly
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing left to flush at exit
+            raise SystemExit(141) from None  # 128 + SIGPIPE, as a program killed by the pipe ends
         except OSError as error:
             where = error.filename if error.filename is not None else "file"
             _fail(f"{where}: {error.strerror or error}")
@@ -133,7 +138,7 @@ def stir(
     from .data.media import plot_sensors, write_video
     from .data.stirring import record_stirring
     from .world import Kitchen, default_catalogue, world_preset
-    from .world.ingredients import check_amount
+    from .world.ingredients import amount_text, check_amount
 
     catalogue = default_catalogue(_ingredient_file(ingredients_file))
     chosen = catalogue[ingredient]
@@ -150,7 +155,7 @@ def stir(
     stem = f"{chosen.name.replace(' ', '_')}_{amount:g}_seed{seed}"
     video = write_video(record.arrays["image"], out / f"{stem}.mp4", fps=config.control_hz)
     plot = plot_sensors(record.arrays, out / f"{stem}_sensors.png",
-                        title=f"stirring {chosen.name}, {amount:g} {chosen.kind.amount_unit}, seed {seed}",
+                        title=f"stirring {chosen.name}, {amount_text(amount, chosen.kind.amount_unit)}, seed {seed}",
                         control_hz=config.control_hz)
     summary = {
         "ingredient": chosen.name, "amount": amount, "seed": seed, "preset": preset,
@@ -631,6 +636,7 @@ def dataset_video(folder: Path, episode: str, out: Optional[Path] = typer.Option
     """Write one episode's camera view beside its sensor traces as a video."""
     from .data.episodes import read_episode
     from .data.media import write_episode_video
+    from .world.ingredients import amount_text
 
     path = folder / (episode if episode.endswith(".h5") else f"{episode}.h5")
     recorded = read_episode(path)
@@ -639,7 +645,7 @@ def dataset_video(folder: Path, episode: str, out: Optional[Path] = typer.Option
     traces = {key: recorded.obs[key] for key in ("joints", "force", "tactile", "grip")}
     meta = recorded.meta
     write_episode_video(recorded.obs["image"], traces, target, phase_boundary=meta.stir_steps,
-                        title=f"{meta.ingredient} {meta.amount:g} {meta.unit}, seed {meta.seed}")
+                        title=f"{meta.ingredient} {amount_text(meta.amount, meta.unit)}, seed {meta.seed}")
     typer.echo(str(target))
 
 

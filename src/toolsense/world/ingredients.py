@@ -49,6 +49,13 @@ class Kind(str, Enum):
         return "blocks" if self is Kind.BLOCK else "ml"
 
 
+def amount_text(amount: float, unit: str) -> str:
+    """``600 ml``, ``1 block``, ``2 blocks``: an amount as a title or a line says it."""
+    if unit == "blocks" and amount == 1:
+        return "1 block"
+    return f"{amount:g} {unit}"
+
+
 BLOCK_SHAPES = ("box", "cylinder", "ellipsoid", "capsule")
 
 
