@@ -39,6 +39,7 @@ from ..model.normalize import assemble_io
 from ..model.trained import LatentCode, TrainedModel
 from ..perception import SearchResult, SearchSettings, search_latent
 from ..world.config import WorldConfig
+from ..world.ingredients import amount_text
 from ..world.judge import JudgeSettings, TrialMonitor
 from ..world.kinematics import ArmIK
 from ..world.kitchen import Kitchen, Observation
@@ -237,7 +238,7 @@ class ClosedLoop:
                 prediction = mtrnn.prediction(internal)
             motion.seconds += time.perf_counter() - tick
             if motion.kept:
-                motion.keep(observation, kitchen.command)
+                motion.keep(observation, kitchen.command, motion.monitor.truth.ground_truth().amount("bowl"))
         return motion
 
     def _record(self, kitchen: Kitchen, seed: int, search: SearchResult, observed: np.ndarray,
@@ -253,7 +254,8 @@ class ClosedLoop:
                          for key, v in motion.traces.items()},
                       "search_loss": np.asarray(search.loss_curve),
                       "command": np.stack(motion.commands),  # (motion steps, 8): what the network sent
-                      "perception_io": observed}  # the scaled stirring data the search explained
+                      "perception_io": observed,  # the scaled stirring data the search explained
+                      "bowl": np.asarray(motion.bowl)}  # (motion steps,): the judge's amount in the bowl
         steps = kitchen.config.motion_steps
         return TrialRecord(
             ingredient=kitchen.ingredient.name, amount=kitchen.amount, unit=kitchen.ingredient.kind.amount_unit,
@@ -292,12 +294,14 @@ class _Motion:
     grips: list[float] = field(default_factory=list)
     working_tilts: list[float] = field(default_factory=list)  # deg, while the held tool works in the pot
     commands: list[np.ndarray] = field(default_factory=list)
+    bowl: list[float] = field(default_factory=list)  # the judge's amount in the bowl after each step
     images: list[np.ndarray] = field(default_factory=list)
     traces: dict[str, list[np.ndarray]] = field(
         default_factory=lambda: {key: [] for key in ("joints", "grip", "force", "tactile")})
 
-    def keep(self, observation: Observation, command: np.ndarray) -> None:
+    def keep(self, observation: Observation, command: np.ndarray, bowl: float) -> None:
         self.commands.append(command)
+        self.bowl.append(bowl)
         self.images.append(observation.image)
         for key in self.traces:
             self.traces[key].append(getattr(observation, key))
@@ -307,4 +311,4 @@ def write_trial_video(record: TrialRecord, path: str | Path, stir_steps: int, co
     """The camera view of a trial kept with ``keep_arrays`` beside its sensor traces."""
     traces = {key: record.arrays[key] for key in ("joints", "force", "tactile", "grip")}
     return write_episode_video(record.arrays["image"], traces, path, control_hz=control_hz, phase_boundary=stir_steps,
-                               title=f"{record.ingredient} {record.amount:g} {record.unit}, seed {record.seed}")
+                               title=f"{record.ingredient} {amount_text(record.amount, record.unit)}, seed {record.seed}")

@@ -39,7 +39,7 @@ from ..world.geometry import yaw_of
 from ..world.ingredients import Kind
 from ..world.kinematics import ArmIK, IKError, Pose
 from ..world.judge import StageRecord, TrialMonitor
-from ..world.kitchen import Kitchen
+from ..world.kitchen import Kitchen, Observation
 from ..world.tools import LEVEL_TILT, TURNER_BLADE
 from ..world.truth import KitchenTruth
 from .scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
@@ -316,7 +316,8 @@ class Demonstrator:
 def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                         rng: np.random.Generator | None = None,
                         scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
-                        offsets: np.ndarray | None = None, tracking: TrackingSettings = BLIND
+                        offsets: np.ndarray | None = None, tracking: TrackingSettings = BLIND,
+                        on_step: Callable[[Observation], None] | None = None
                         ) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
@@ -326,8 +327,13 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     policy must follow the plan); ``tracking`` says how the demonstrator corrects what it sees
     of them (`toolsense.control.tracking`; blind by default).
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
+    ``on_step`` is handed every observation, the stirring's once it is over, then each motion
+    step's after the judge saw it (to keep what the trial sensed; it changes nothing in the trial).
     """
-    kitchen.perception_part(seed)
+    stirring = kitchen.perception_part(seed)
+    if on_step is not None:
+        for observation in stirring:
+            on_step(observation)
     monitor = TrialMonitor(KitchenTruth(kitchen))
     try:
         actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant,
@@ -336,8 +342,10 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
         return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
     follower = PlanFollower(kitchen, actions, tracking, offsets)
     for step in range(len(follower)):
-        kitchen.step(follower(step)[1])
+        observation = kitchen.step(follower(step)[1])
         monitor.observe()
+        if on_step is not None:
+            on_step(observation)
     return monitor.verdict(), choices
 
 

@@ -150,8 +150,21 @@ def _relative(path: Path, run_dir: Path) -> Path:
     return path.relative_to(run_dir) if path.is_relative_to(run_dir) else path
 
 
-def _showcase_section(showcase_dir: Path, run_dir: Path) -> list[str]:
-    """The trials looked at closely: Fig. 7 (latent search), Fig. 8 (generated motion), videos."""
+def _trial_figures(stems: list[str], studies: dict[str, Path], run_dir: Path) -> dict[str, Path]:
+    """The studies' pictures of the shown trials (``toolsense evaluate --figures``; the shown trials
+    repeat the studies' ``fast`` trials of the same name), the first study's where several have one."""
+    found: dict[str, Path] = {}
+    for stem in stems:
+        for folder in studies.values():
+            if (folder / "fast" / f"{stem}.png").is_file():
+                found[stem] = _relative(folder / "fast" / f"{stem}.png", run_dir)
+                break
+    return found
+
+
+def _showcase_section(showcase_dir: Path, run_dir: Path, studies: dict[str, Path] | None = None) -> list[str]:
+    """The trials looked at closely: Fig. 7 (latent search), Fig. 8 (generated motion), videos, and
+    the studies' trial pictures where they were drawn."""
     index = _read(showcase_dir / "showcase.json")
     if index is None:
         return []
@@ -167,11 +180,15 @@ def _showcase_section(showcase_dir: Path, run_dir: Path) -> list[str]:
              "Generated motion (the paper's Fig. 8): the commands sent in the motion part, solid for the untrained "
              "ingredient, dotted for the trained one.", "", f"![generated motion]({folder}/trajectories.png)", "",
              "| trial (seed, fast search) | first tool | outcome | record | video |", "|---|---|---|---|---|"]
+    figures = _trial_figures(list(index["trials"]), studies or {}, run_dir)
+    if figures:
+        lines[-2:] = [lines[-2] + " figure |", lines[-1] + "---|"]
     for stem, trial in index["trials"].items():
         video = f"videos/{stem}.mp4"
         outcome = "served" if trial["success"] else trial["failure"]
         lines.append(f"| {stem} | {trial['first_tool'] or 'none'} | {outcome} | [json]({folder}/trials/{stem}.json) | "
-                     + (f"[mp4]({folder}/{video})" if video in index["files"] else "") + " |")
+                     + (f"[mp4]({folder}/{video})" if video in index["files"] else "") + " |"
+                     + ((f" [png]({figures[stem]}) |" if stem in figures else " |") if figures else ""))
     return lines
 
 
@@ -201,7 +218,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
     if ablated:
         lines += ["", "## Modality ablation (trained ingredients, active perception)", ""] + _ablation_table(ablated)
     if showcase_dir is not None:
-        lines += _showcase_section(showcase_dir, run_dir)
+        lines += _showcase_section(showcase_dir, run_dir, studies)
     latent = _read(latent_dir / "latent.json") if latent_dir is not None else None
     if latent is not None:
         rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(latent["contribution"]))
