@@ -424,6 +424,9 @@ def evaluate(
     sensor_balance: str = SENSOR_BALANCE_OPTION,
     backend: str = BACKEND_OPTION,
     address: Optional[str] = ADDRESS_OPTION,
+    figures: bool = typer.Option(False, "--figures", help="also OUT/<condition>/<stem>.png per valid trial run now "
+                                 "(demonstrator included): camera frames at the stage changes, sensor traces, search "
+                                 "loss, verdict; trials already recorded get none; records are unchanged"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
@@ -442,7 +445,7 @@ def evaluate(
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,
-                               ingredients_file=file, progress=progress, backend=pool)
+                               ingredients_file=file, progress=progress, backend=pool, figures=figures)
     for condition, result in summary["conditions"].items():
         stages = result["stages"]
         cells = ", ".join(f"{stage} {stages[stage]['successes']}/{result['valid']}" for stage in stages)
