@@ -88,10 +88,11 @@ def test_a_study_with_figures_writes_one_picture_per_trial_and_the_same_records(
     for condition in conditions:
         stem = specs[0].stem
         with_figure = tmp_path / "with" / condition
-        assert (with_figure / f"{stem}.json").read_bytes() == (tmp_path / "without" / condition / f"{stem}.json").read_bytes()
+        without = tmp_path / "without" / condition
+        assert (with_figure / f"{stem}.json").read_bytes() == (without / f"{stem}.json").read_bytes()
         assert sorted(p.name for p in with_figure.iterdir()) == [f"{stem}.json", f"{stem}.png"]
         assert iio.imread(with_figure / f"{stem}.png").shape[1] >= 1000
-        assert not (tmp_path / "without" / condition / f"{stem}.png").exists()
+        assert not (without / f"{stem}.png").exists()
 
 
 def test_the_report_links_the_studies_pictures_of_the_shown_trials(tmp_path):

@@ -201,7 +201,8 @@ def draw_trial(record: dict[str, Any], arrays: dict[str, np.ndarray], stir_steps
     curve = np.asarray(arrays.get("search_loss", []), dtype=float).ravel()
     curve = curve[np.isfinite(curve)]
     if len(curve):
-        loss_axis.semilogy(np.arange(1, len(curve) + 1), np.maximum(curve, 1e-12), marker="." if len(curve) < 3 else None)
+        loss_axis.semilogy(np.arange(1, len(curve) + 1), np.maximum(curve, 1e-12),
+                           marker="." if len(curve) < 3 else None)  # one point: the mean or a drawn latent
         loss_axis.set_xlabel("iteration", fontsize=8)
         loss_axis.grid(alpha=0.3, which="both")
         loss_axis.tick_params(labelsize=7)
