@@ -30,6 +30,10 @@ def test_reproduce_runs_every_step_and_a_rerun_changes_nothing(tmp_path):
                    "71.7 %", "no active perception", "the ceiling", "Wilson", "## Looked at closely",
                    "nearest training latent (trials)", "drawn at random", "block: right tool first / served"):
         assert needle in report, needle
+    timings = json.loads((tmp_path / "timings.json").read_text())
+    assert list(timings) == ["collect", "train", "study of trained ingredients", "study of untrained ingredients",
+                             "shown trials", "latent space"] and all(seconds >= 0 for seconds in timings.values())
+    assert "Wall time per step" in report and "min in all" in report
     assert (tmp_path / "stages.png").stat().st_size > 10_000 and (tmp_path / "latent" / "latent_pca.png").exists()
     showcase = tmp_path / "showcase"
     for name in ("latent_search.png", "trajectories.png", "videos/milk_600_seed0.mp4"):
@@ -45,4 +49,5 @@ def test_reproduce_runs_every_step_and_a_rerun_changes_nothing(tmp_path):
     assert again.exit_code == 0, again.output
     assert "0 recorded, 4 already there" in again.output
     assert {p: p.read_bytes() for p in records} == records
-    assert (tmp_path / "report.md").read_text() == report
+    assert (tmp_path / "report.md").read_text() == report  # the rerun did nothing: the times stay the first run's
+    assert json.loads((tmp_path / "timings.json").read_text()) == timings

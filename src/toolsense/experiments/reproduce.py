@@ -11,12 +11,14 @@ The modality ablation (one more model per input set, four more trainings) is opt
 
 from __future__ import annotations
 
+import json
 import time
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
+from ..atomic import atomic_path
 from ..model import load_model
 from ..model.presets import preset as model_preset
 from ..model.training import ProgressCallback, train_model
@@ -73,6 +75,39 @@ class StepDisplay:
     training: ProgressCallback | None = None
 
 
+TIMINGS_JSON = "timings.json"
+
+
+class _StepTimes:
+    """Wall seconds per step of the run that did each step's work, kept in ``timings.json``.
+
+    A rerun that finds a step done leaves its time as it was (so the report stays the same); a
+    step that did work (episodes recorded, a model trained, trials run) records its own. Steps
+    that only redraw what they show (``worked`` False) keep their first time.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        try:
+            loaded = json.loads(path.read_text())
+        except (OSError, ValueError):
+            loaded = {}
+        valid = isinstance(loaded, dict) and all(isinstance(v, (int, float)) for v in loaded.values())
+        self.seconds: dict[str, float] = {str(k): float(v) for k, v in loaded.items()} if valid else {}
+
+    def record(self, step: str, seconds: float, worked: bool) -> None:
+        if worked or step not in self.seconds:
+            self.seconds[step] = round(seconds, 1)
+            with atomic_path(self.path) as temporary:
+                temporary.write_text(json.dumps(self.seconds, indent=2))
+
+    def line(self) -> str:
+        total = sum(self.seconds.values())
+        steps = ", ".join(f"{step} {seconds:.0f} s" for step, seconds in self.seconds.items())
+        return (f"Wall time per step, on the machine and in the run that did it (`{TIMINGS_JSON}`): {steps}; "
+                f"{total / 60:.1f} min in all.")
+
+
 def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_ablation: bool = False,
               progress: Callable[[str], None] = lambda line: None, display: StepDisplay = StepDisplay()) -> Path:
     """Run (or finish) the study of ``preset_name`` in ``run_dir``; returns the report's path."""
@@ -84,19 +119,23 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
     data, model_dir = run_dir / "data", run_dir / "model"
     trained_study, untrained_study = run_dir / "eval_trained", run_dir / "eval_untrained"
 
+    timings = _StepTimes(run_dir / TIMINGS_JSON)
     tick = time.perf_counter()
     with display.step("collect", len(plan_specs(COLLECT_PRESETS[chosen.collect]))) as advance:
         report = collect(data, COLLECT_PRESETS[chosen.collect], workers=workers, progress=advance)
+    timings.record("collect", time.perf_counter() - tick, worked=report.kept + len(report.failed) > 0)
     progress(f"collect: {report.kept} recorded, {report.skipped} already there, {len(report.failed)} given up "
              f"({time.perf_counter() - tick:.0f} s)")
 
     tick = time.perf_counter()
     config = model_preset(chosen.model)
     cae = config.model.cae
+    trained_before = (model_dir / "model.json").is_file()
     with display.step("train", None):
         sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
                                    config.model.motor_space)
         train_model(sequences, config, model_dir, progress=display.training)
+    timings.record("train", time.perf_counter() - tick, worked=not trained_before)
     progress(f"train: {len(sequences)} sequences ({time.perf_counter() - tick:.0f} s)")
 
     settings = EvaluateSettings(world_preset=chosen.world)
@@ -108,7 +147,10 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
         tick = time.perf_counter()
         specs = default_trials(trials, chosen.seeds)
         with display.step(f"study of {name} ingredients", len(specs) * len(conditions)) as advance:
-            evaluate(model_dir, study, specs, conditions, workers=workers, settings=settings, progress=advance)
+            summary = evaluate(model_dir, study, specs, conditions, workers=workers, settings=settings,
+                               progress=advance)
+        timings.record(f"study of {name} ingredients", time.perf_counter() - tick,
+                       worked="timing_this_run" in summary)
         progress(f"study of {name} ingredients ({time.perf_counter() - tick:.0f} s)")
 
     studies = None
@@ -120,21 +162,25 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
                                trained={"image,force,tactile": model_dir},
                                studies={"image,force,tactile": trained_study},
                                progress=lambda line: (progress(line), advance(line)))
+        timings.record("modality ablation", time.perf_counter() - tick, worked=False)
         progress(f"modality ablation ({time.perf_counter() - tick:.0f} s)")
 
     tick = time.perf_counter()
     with display.step("shown trials", None):
         write_showcase(model_dir, run_dir / "showcase", chosen.showcase)
+    timings.record("shown trials", time.perf_counter() - tick, worked=False)
     progress(f"shown trials: latent search, generated motion, videos ({time.perf_counter() - tick:.0f} s)")
     tick = time.perf_counter()
     with display.step("latent space", None):
         write_latent_experiment(load_model(model_dir), run_dir / "latent", untrained_study)
+    timings.record("latent space", time.perf_counter() - tick, worked=False)
     progress(f"latent space: PCA of Cs(0) ({time.perf_counter() - tick:.0f} s)")
     header = [f"Preset `{preset_name}`: collect `{chosen.collect}`, model `{chosen.model}`, world `{chosen.world}`, "
               f"{chosen.seeds} seed(s) per ingredient and amount. Training set: {len(sequences)} demonstrations "
               f"in `data/` (`collect.json` lists seeds and retries); model in `model/`."]
     if not with_ablation:
         header.append("The modality ablation was not run (`--with-ablation`).")
+    header.append(timings.line())
     with display.step("report", None):
         return write_report(run_dir, {"trained ingredients": trained_study, "untrained ingredients": untrained_study},
                             run_dir / "latent", header, ablation=studies, showcase_dir=run_dir / "showcase")
