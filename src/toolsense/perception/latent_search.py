@@ -206,6 +206,16 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
             return total
 
         lbfgs.step(closure)
+        # Far from any code (zero or random starts) the gradient is steep, the line search's first
+        # steps tiny, and L-BFGS stops on its step test, which shares the loss-scaled tolerance, a
+        # few evaluations in while the loss still falls fast: go on from there, with its history,
+        # until a run gains less than ``fast_tolerance`` of the loss or the evaluations run out.
+        while settings.fast_start != "learned" and len(curve) < iterations:
+            before = best_loss
+            lbfgs.param_groups[0]["max_iter"] = lbfgs.param_groups[0]["max_eval"] = iterations - len(curve)
+            lbfgs.step(closure)
+            if best_loss >= before * (1 - settings.fast_tolerance):
+                break
     else:
         optimizer = (torch.optim.SGD([candidates], lr=settings.paper_learning_rate) if settings.mode == "paper"
                      else torch.optim.Adam([candidates], lr=settings.fast_learning_rate))
