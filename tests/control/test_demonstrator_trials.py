@@ -43,6 +43,7 @@ def _failed_stage(record: StageRecord) -> str:
 @pytest.mark.parametrize("name, amount, wrong", [
     ("bacon", 1, {"wrong_tool": "tool_selection", "wrong_tilt": ("picking_up", "pouring")}),
     ("sesame", 300, {"wrong_tool": "tool_selection", "wrong_tilt": "picking_up"}),
+    ("milk", 600, {"wrong_tool": "tool_selection"}),  # one world of each kind: granular, block, liquid
     # a weak grip matters for heavy loads: the heaviest block
     ("tofu", 1, {"weak_grip": ("tool_grasping", "picking_up", "pouring")}),
 ])
