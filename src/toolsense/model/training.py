@@ -455,8 +455,9 @@ def _mtrnn_epochs(mtrnn: MTRNN, slow_table: Tensor, optimizer: torch.optim.Optim
 def _fastest_threads(gradient: Callable[[], None], device: torch.device, report: ProgressCallback, stage: str,
                      completed: int, total: int) -> Iterator[None]:
     """Run the stage at the CPU thread count (1 or all torch may use) that computes ``gradient``
-    fastest now, and say which. With another process on the second core one thread is several
-    times faster than two; alone, two are faster. The count does not change the result: the
+    fastest now, and say which: with another process on the second core one thread can be many
+    times faster than two, and which is faster alone depends on the machine. The count does not
+    change the result: the
     recurrence's products split over rows, not over the sums (tests/model/test_training.py checks
     the gradients bit for bit)."""
     threads = torch.get_num_threads()
