@@ -65,6 +65,7 @@ def trace(name: str, amount: float, seed: int, scoop_text: str, scale: float, la
                                                    for i in range(kitchen.count)]))
     actions, _ = Demonstrator(np.random.default_rng(seed + 1000), scoop=scoop_settings(scoop_text)).plan(kitchen)
     outline = working_end_outline("ladle")
+    truth = KitchenTruth(kitchen)
     centre_y = kitchen.layout.pot_center[1]
     print(f"{name} {amount:g} seed {seed}{' (pot emptied)' if empty else ''}, {kitchen.count} parcels")
     for step, action in enumerate(actions[:170]):
@@ -74,7 +75,7 @@ def trace(name: str, amount: float, seed: int, scoop_text: str, scale: float, la
         origin, rotation = kitchen.tool_pose("ladle")
         points = origin + outline @ rotation.T
         lowest = points[np.argmin(points[:, 2])]
-        in_cup = KitchenTruth(kitchen).ground_truth().location_counts["ladle"]
+        in_cup = truth.ground_truth().location_counts["ladle"]
         print(f"step {step:3d}: lowest point {1000 * (lowest[2] - kitchen.layout.pot_bottom_z):6.1f} mm above the "
               f"bottom, {1000 * (lowest[1] - centre_y):6.1f} mm along the sweep; {in_cup} parcels in the cup")
 

@@ -9,7 +9,6 @@ the full states that replay the trial, and the judge's stage record of the motio
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +18,8 @@ import gymnasium as gym
 import numpy as np
 
 from ..world.env import KitchenEnv
-from .episodes import LOWDIM, MODALITIES, Episode, EpisodeMeta, episode_name, write_episode
+from .episodes import LOWDIM, MODALITIES, Episode, episode_name, write_episode
+from .recording import trial_meta
 
 
 @dataclass
@@ -97,18 +97,11 @@ class RecordEpisode(gym.Wrapper):
         kitchen = env.kitchen
         assert kitchen is not None
         ingredient = kitchen.ingredient
-        stages = info["stages"]
         repetition = 0
         while (self.folder / f"{episode_name(ingredient.name, kitchen.amount, repetition)}.h5").exists():
             repetition += 1
-        meta = EpisodeMeta(
-            ingredient=ingredient.name, kind=ingredient.kind.value, amount=kitchen.amount,
-            unit=ingredient.kind.amount_unit, seed=recording.world_seed, repetition=repetition,
-            stir_steps=env.config.stir_steps, motion_steps=env.config.motion_steps, preset=self.preset,
-            success=bool(stages["success"]),
-            ingredient_entry=json.loads(json.dumps(dataclasses.asdict(ingredient), default=str)),
-            world_config=env.config.to_dict(), demonstrator=self.policy, stages=stages,
-        )
+        meta = trial_meta(kitchen, seed=recording.world_seed, repetition=repetition, preset=self.preset,
+                          demonstrator=self.policy, stages=info["stages"])
         obs = {key: np.stack(values) for key, values in recording.obs.items()}
         for key in LOWDIM:
             obs[key] = obs[key].astype(np.float32)

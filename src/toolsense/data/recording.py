@@ -74,20 +74,28 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
         keep(kitchen.step(sent), None if np.array_equal(demonstrated, sent) else demonstrated)
         monitor.observe()
     record = monitor.verdict()
-    ingredient = kitchen.ingredient
-    entry = json.loads(json.dumps(dataclasses.asdict(ingredient), default=str))  # plain JSON types
-    meta = EpisodeMeta(
-        ingredient=ingredient.name, kind=ingredient.kind.value, amount=kitchen.amount,
-        unit=ingredient.kind.amount_unit, seed=int(seed), repetition=int(repetition),
-        stir_steps=config.stir_steps, motion_steps=config.motion_steps, preset=preset,
-        success=record.success, ingredient_entry=entry, world_config=config.to_dict(),
-        demonstrator=choices, stages=record.to_dict(),
-    )
+    meta = trial_meta(kitchen, seed=seed, repetition=repetition, preset=preset, demonstrator=choices,
+                      stages=record.to_dict())
     obs = {key: np.stack(value) for key, value in rows.items()}
     command, sent = np.stack(commands), np.stack(executed)
     episode = Episode(meta, obs, command, np.stack(qpos), state_reset, state_motion, command_motion,
                       None if np.array_equal(command, sent) else sent)
     return episode, record
+
+
+def trial_meta(kitchen: Kitchen, *, seed: int, repetition: int, preset: str, demonstrator: dict[str, Any],
+               stages: dict[str, Any]) -> EpisodeMeta:
+    """An episode's description from the kitchen it ran in, its seed and what the judge said
+    (``stages``: ``StageRecord.to_dict()``); ``demonstrator`` says what chose the motion."""
+    ingredient, config = kitchen.ingredient, kitchen.config
+    return EpisodeMeta(
+        ingredient=ingredient.name, kind=ingredient.kind.value, amount=kitchen.amount,
+        unit=ingredient.kind.amount_unit, seed=int(seed), repetition=int(repetition),
+        stir_steps=config.stir_steps, motion_steps=config.motion_steps, preset=preset,
+        success=bool(stages["success"]),
+        ingredient_entry=json.loads(json.dumps(dataclasses.asdict(ingredient), default=str)),  # plain JSON
+        world_config=config.to_dict(), demonstrator=demonstrator, stages=stages,
+    )
 
 
 def _replay(actions: np.ndarray) -> MotionExecution:

@@ -238,23 +238,15 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
             low, high = wilson_interval(count, len(valid))
             stages[stage] = {"successes": count, "rate": count / len(valid) if valid else 0.0, "wilson95": [low, high]}
         per_ingredient: dict[str, dict[str, Any]] = {}
+        per_kind: dict[str, dict[str, Any]] = {}
         for d in valid:
-            key = f"{d['ingredient']} {d['amount']:g}"
-            entry = per_ingredient.setdefault(key, {"trials": 0, "tool_selection": 0, "success": 0})
-            entry["trials"] += 1
-            entry["tool_selection"] += bool(d["stages"]["tool_selection"])
-            entry["success"] += bool(d["stages"]["success"])
+            _tally(per_kind, _kind_of(d, catalogue), d)
+            entry = _tally(per_ingredient, f"{d['ingredient']} {d['amount']:g}", d)
             if d.get("nearest_training"):  # what the search took the ingredient for: the pair of the nearest latent
                 nearest = d["nearest_training"]
                 taken_for = entry.setdefault("nearest_training", {})
                 pair = f"{nearest['ingredient']} {nearest['amount']:g}"
                 taken_for[pair] = taken_for.get(pair, 0) + 1
-        per_kind: dict[str, dict[str, int]] = {}
-        for d in valid:
-            entry = per_kind.setdefault(_kind_of(d, catalogue), {"trials": 0, "tool_selection": 0, "success": 0})
-            entry["trials"] += 1
-            entry["tool_selection"] += bool(d["stages"]["tool_selection"])
-            entry["success"] += bool(d["stages"]["success"])
         served = [d for d in valid if d["stages"]["success"]]
         summary["conditions"][condition] = {
             "planned": len(specs), "recorded": len(documents), "valid": len(valid),
@@ -270,6 +262,15 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                                          and d["stages"].get("bowl_amount", 0.0) < 2 for d in served),
         }
     return summary
+
+
+def _tally(table: dict[str, dict[str, Any]], key: str, document: dict[str, Any]) -> dict[str, Any]:
+    """Count one valid trial into ``table[key]`` (trials, right tool first, served); returns the entry."""
+    entry = table.setdefault(key, {"trials": 0, "tool_selection": 0, "success": 0})
+    entry["trials"] += 1
+    entry["tool_selection"] += bool(document["stages"]["tool_selection"])
+    entry["success"] += bool(document["stages"]["success"])
+    return entry
 
 
 def _kind_of(document: dict[str, Any], catalogue: Catalogue) -> str:

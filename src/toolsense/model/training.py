@@ -457,9 +457,8 @@ def _fastest_threads(gradient: Callable[[], None], device: torch.device, report:
     """Run the stage at the CPU thread count (1 or all torch may use) that computes ``gradient``
     fastest now, and say which: with another process on the second core one thread can be many
     times faster than two, and which is faster alone depends on the machine. The count does not
-    change the result: the
-    recurrence's products split over rows, not over the sums (tests/model/test_training.py checks
-    the gradients bit for bit)."""
+    change the result: the recurrence's products split over rows, not over the sums
+    (tests/model/test_training.py checks the gradients bit for bit)."""
     threads = torch.get_num_threads()
     if device.type != "cpu" or threads == 1 or completed >= total:
         yield

@@ -56,6 +56,7 @@ class KitchenEnv(gym.Env):
         self.default_amount = default_amount
         self._kitchens: dict[tuple[str, float], Kitchen] = {}
         self.kitchen: Kitchen | None = None
+        self._truth: KitchenTruth | None = None  # the judge's view of ``kitchen``, made once per reset
         self._last: Observation | None = None
         self._monitor: TrialMonitor | None = None
         self._world_seed = 0
@@ -99,8 +100,8 @@ class KitchenEnv(gym.Env):
         return out
 
     def _info(self) -> dict[str, Any]:
-        assert self.kitchen is not None
-        info = KitchenTruth(self.kitchen).ground_truth().as_dict()
+        assert self.kitchen is not None and self._truth is not None
+        info = self._truth.ground_truth().as_dict()
         info["phase"] = "stir" if self._t < self.config.stir_steps else "motion"
         info["step"] = self._t
         info["ingredient"] = self.kitchen.ingredient.name
@@ -119,6 +120,7 @@ class KitchenEnv(gym.Env):
         if amount is None:
             amount = self.default_amount if ingredient == self.default_ingredient else self.catalogue[ingredient].amounts[-1]
         self.kitchen = self._kitchen_for(ingredient, amount)
+        self._truth = KitchenTruth(self.kitchen)
         # The world's own seed comes from the env's generator, so reset(seed=s) fixes the trial.
         self._world_seed = int(self.np_random.integers(0, 2**31 - 1))
         self._last = self.kitchen.reset(self._world_seed)
@@ -143,7 +145,7 @@ class KitchenEnv(gym.Env):
             self._monitor.observe()
         if self._t == self.config.stir_steps:
             self.kitchen.remove_spatula()
-            self._monitor = TrialMonitor(KitchenTruth(self.kitchen))  # judges the motion part, as every trial is
+            self._monitor = TrialMonitor(self._truth)  # judges the motion part, as every trial is
         truncated = self._t >= self.config.episode_steps
         info = self._info()
         if truncated and self._monitor is not None:
@@ -161,3 +163,4 @@ class KitchenEnv(gym.Env):
             kitchen.close()
         self._kitchens = {}
         self.kitchen = None
+        self._truth = None

@@ -86,7 +86,7 @@ class Kitchen:
         self._torque_adr = m.sensor("wrist_torque").adr[0]
         self._touch_adr = np.array([m.sensor(n).adr[0] for n in TOUCH_SENSORS])
         self._tool_body = {t: m.body(t).id for t in TOOLS}
-        self._rest_poses = {t: rest_pose(layout, t) for t in ("ladle", "turner")}  # fixed: the rack never moves
+        self.rest_poses = {t: rest_pose(layout, t) for t in ("ladle", "turner")}  # fixed: the rack never moves
         self._tool_qpos = {t: m.joint(f"{t}_free").qposadr[0] for t in TOOLS}
         self._tool_dof = {t: m.joint(f"{t}_free").dofadr[0] for t in TOOLS}
         self._ingredient_body = np.array([m.body(f"ingredient_{i}").id for i in range(self.count)])
@@ -111,7 +111,7 @@ class Kitchen:
         self._apply_command(self._command)
         mujoco.mj_forward(m, d)
         self.place_tool_in_hand("spatula")
-        for tool, (position, rotation) in self._rest_poses.items():
+        for tool, (position, rotation) in self.rest_poses.items():
             self._set_free_pose(tool, position, mat_to_quat(rotation))
         self._place_ingredient(rng)
         # Tighten the grip gradually while everything settles: a sudden squeeze shoots a light tool out.

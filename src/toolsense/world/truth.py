@@ -15,8 +15,7 @@ from .kitchen import Kitchen
 from .layout import TOOLS, KitchenLayout
 from .scene import ingredient_extent
 from .tools import (
-    LADLE_CUP_DEPTH, LADLE_CUP_RADIUS, TURNER_BLADE, TURNER_BLADE_START, ladle_cup_frame, rest_pose,
-    turner_blade_axes,
+    LADLE_CUP_DEPTH, LADLE_CUP_RADIUS, TURNER_BLADE, TURNER_BLADE_START, ladle_cup_frame, turner_blade_axes,
 )
 
 
@@ -59,7 +58,6 @@ class KitchenTruth:
         self.tool_of_geom = np.full(model.ngeom, -1)
         for index, tool in enumerate(TOOLS):
             self.tool_of_geom[model.geom_bodyid == model.body(tool).id] = index
-        self.rest_poses = {t: rest_pose(kitchen.layout, t) for t in ("ladle", "turner")}  # the rack never moves
 
     @property
     def layout(self) -> KitchenLayout:
@@ -141,7 +139,7 @@ class KitchenTruth:
         for tool in TOOLS:
             pos, _ = self.kitchen.tool_pose(tool)
             positions[tool] = pos
-            rest = self.rest_poses.get(tool)
+            rest = self.kitchen.rest_poses.get(tool)
             on_rack[tool] = rest is not None and bool(np.linalg.norm(pos - rest[0]) < 0.02)
         per_body = 1.0 if self.kitchen.ingredient.kind is Kind.BLOCK else self.kitchen.ingredient.parcel_volume_ml(
             self.kitchen.config.packing_fraction, self.kitchen.config.particle_radius_scale)
