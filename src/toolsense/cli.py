@@ -521,6 +521,9 @@ def experiment_generalization(
                                         "mean (the mean latent) | demonstrator (the ceiling)"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients",
                                                     help="your own ingredients (TOML) instead of the untrained ones"),
+    random_ingredients: int = typer.Option(0, min=0, max=1000, help="also N ingredients drawn within the "
+                                           "catalogue's ranges, same conditions, in OUT/random_ingredients"),
+    seed: int = typer.Option(0, min=0, help="seed of the --random-ingredients draw"),
     workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
 ) -> None:
     """Experiment 1: the untrained ingredients at 600 ml or 1 block, with the baselines; writes OUT/report.md."""
@@ -536,9 +539,10 @@ def experiment_generalization(
     load_model(model)
     specs = generalization_trials(count, file)
     _output_folder(out)
-    with _trial_progress(len(specs) * len(chosen)) as progress:
+    with _trial_progress((len(specs) + random_ingredients * count) * len(chosen)) as progress:
         report = generalization(model, out, seeds=count, world_preset=REPRODUCE_PRESETS[preset].world,
-                                conditions=chosen, ingredients_file=file, workers=workers, progress=progress)
+                                conditions=chosen, ingredients_file=file, random_count=random_ingredients,
+                                random_seed=seed, workers=workers, progress=progress)
     typer.echo(f"report: {report}")
 
 

@@ -10,9 +10,11 @@ from typer.testing import CliRunner
 import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
 from toolsense.cli import app
-from toolsense.experiments.generalization import generalization, generalization_trials
+from toolsense.errors import ToolsenseError
+from toolsense.experiments.generalization import generalization, generalization_trials, random_ingredient_file
 from toolsense.model import save_model
-from toolsense.world import default_catalogue
+from toolsense.world import default_catalogue, load_catalogue
+from toolsense.world.ingredients import random_ingredients
 
 OWN = '''
 [[ingredient]]
@@ -87,3 +89,26 @@ def test_the_command_refuses_a_bad_preset_conditions_or_ingredient_file(model_di
     bad_file = runner.invoke(app, base + ["--ingredients", str(broken)])
     assert bad_file.exit_code == 2 and str(broken) in bad_file.output and "Traceback" not in bad_file.output
     assert not (tmp_path / "g").exists()
+
+
+def test_random_ingredients_run_beside_the_others_written_down_and_resumable(model_dir, own_file, tmp_path):
+    out = tmp_path / "generalization"
+    report = generalization(model_dir, out, seeds=1, world_preset="tiny", conditions=("mean",),
+                            ingredients_file=str(own_file), random_count=2, random_seed=3, workers=1)
+    drawn = out / "random_ingredients" / "ingredients.toml"
+    names = load_catalogue(drawn).names()
+    assert names == random_ingredients(default_catalogue(), 2, 3).names()
+    summary = json.loads((out / "random_ingredients" / "summary.json").read_text())
+    assert summary["conditions"]["mean"]["planned"] == 2
+    assert sorted(summary["conditions"]["mean"]["per_ingredient"]) == sorted(
+        f"{name} {'1' if 'block' in name else '600'}" for name in names)
+    text = report.read_text()
+    assert "## Side by side" in text and "random ingredients (2, seed 3): right tool first / served" in text
+    assert "untrained ingredients: right tool first / served" in text
+
+    ran_again: list[str] = []
+    generalization(model_dir, out, seeds=1, world_preset="tiny", conditions=("mean",),
+                   ingredients_file=str(own_file), random_count=2, random_seed=3, workers=1, progress=ran_again.append)
+    assert ran_again == []
+    with pytest.raises(ToolsenseError, match=r"ingredients\.toml: field 'ingredient': drawn with other settings"):
+        random_ingredient_file(out / "random_ingredients", 2, 4)

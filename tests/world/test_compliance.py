@@ -66,3 +66,24 @@ def test_the_flexible_turner_bends_at_its_neck():
     assert 0.02 < abs(float(kitchen.data.qpos[bend]) - resting) < 0.06  # about 0.04 N m over 1 N m/rad
     rigid = Kitchen(default_catalogue()["bacon"], 1, world.replace(turner_flex=0.0))
     assert "turner_neck_bend" not in [rigid.model.joint(i).name for i in range(rigid.model.njnt)]
+
+
+def test_a_compliant_arm_gives_in_proportion_to_its_stiffness():
+    """The servos' gains scale with ``arm_stiffness``: the same push on the hand moves a
+    compliant arm's joints further, by about the inverse ratio of the gains."""
+    world = world_preset("quick").replace(render=False, stir_steps=2)
+    deflections = {}
+    for stiffness in (1.0, 0.25):
+        kitchen = Kitchen(default_catalogue()["rice"], 300, world.replace(arm_stiffness=stiffness))
+        kitchen.reset(0)
+        servo = kitchen.model.actuator("rarm_joint1_servo").id
+        assert kitchen.model.actuator_gainprm[servo, 0] == pytest.approx(1500.0 * stiffness)
+        gripper = kitchen.model.body("gripper").id
+        hold = kitchen.command
+        for _ in range(15):
+            kitchen.data.xfrc_applied[gripper, :3] = (0.0, 0.0, -10.0)
+            kitchen.step(hold)
+        deflections[stiffness] = float(np.abs(kitchen.arm_angles - hold[:6]).max())
+    assert deflections[0.25] == pytest.approx(4.0 * deflections[1.0], rel=0.3)
+    with pytest.raises(WorldConfigError, match="arm_stiffness"):
+        world.replace(arm_stiffness=0.0)

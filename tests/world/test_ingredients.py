@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
-from toolsense.world.ingredients import (IngredientError, Kind, default_catalogue, load_catalogue, parse_catalogue,
-                                         random_ingredients)
+from toolsense.world.ingredients import (Catalogue, IngredientError, Kind, catalogue_toml, default_catalogue,
+                                         load_catalogue, parse_catalogue, random_ingredients)
 
 GOOD = '''
 [[ingredient]]
@@ -111,3 +113,11 @@ def test_random_ingredients_stay_within_the_catalogues_ranges_and_repeat_with_th
             assert ingredient.amounts == (600.0,)
     thinnest = min(i.block_size[2] for i in drawn if i.kind is Kind.BLOCK)
     assert thinnest < 0.015  # thin slices come up
+
+
+def test_a_catalogue_written_as_an_ingredient_file_reads_back_the_same():
+    shipped = default_catalogue()
+    drawn = random_ingredients(shipped, 12, 5)
+    odd = Catalogue({"odd": dataclasses.replace(shipped["rice"], name="odd", description='a "quoted"\\ line\nand\ttab')})
+    for catalogue in (shipped, drawn, odd):
+        assert list(parse_catalogue(catalogue_toml(catalogue), "written")) == list(catalogue)

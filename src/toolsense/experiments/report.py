@@ -192,14 +192,34 @@ def _showcase_section(showcase_dir: Path, run_dir: Path, studies: dict[str, Path
     return lines
 
 
+def _side_by_side(summaries: dict[str, dict[str, Any]]) -> list[str]:
+    """Right tool first and served per condition, one column per study: whether the figures hold
+    from one set of ingredients to another."""
+    conditions = [c for c in next(iter(summaries.values()))["conditions"]
+                  if all(c in s["conditions"] for s in summaries.values())]
+    lines = ["", "## Side by side", "", "| condition | " + " | ".join(f"{name}: right tool first / served"
+                                                               for name in summaries) + " |",
+             "|---|" + "---|" * len(summaries)]
+    for condition in conditions:
+        cells = []
+        for summary in summaries.values():
+            result = summary["conditions"][condition]
+            cells.append(" / ".join(_stage_cells(result)[index] for index in (0, len(STAGES))))
+        lines.append(f"| {CONDITION_NAMES.get(condition, condition)} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | None = None,
                  header: list[str] | None = None, ablation: dict[str, Path] | None = None,
-                 showcase_dir: Path | None = None) -> Path:
+                 showcase_dir: Path | None = None, side_by_side: bool = False) -> Path:
     """``report.md`` in ``run_dir`` from the studies' summaries (name -> folder), the latent analysis,
-    the modality ablation's studies (input set -> folder) and the trials looked at closely."""
+    the modality ablation's studies (input set -> folder) and the trials looked at closely;
+    ``side_by_side`` adds a table of the studies' headline figures next to each other."""
     summaries = {name: s for name, folder in studies.items() if (s := _read(folder / "summary.json")) is not None}
     ablated = {name: s for name, folder in (ablation or {}).items() if (s := _read(folder / "summary.json")) is not None}
     lines = ["# toolsense report", ""] + (header or [])
+    if side_by_side and len(summaries) > 1:
+        lines += _side_by_side(summaries)
     if summaries:
         stage_figure(summaries, run_dir / "stages.png")
     for name, summary in summaries.items():

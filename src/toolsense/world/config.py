@@ -23,7 +23,8 @@ from ..messages import finite_number, shown
 MAX_IMAGE_SIDE = 4096
 """Largest camera image side (pixels) the offscreen renderer is asked for."""
 _POSITIVE_NUMBERS = ("timestep", "solver_tolerance", "impratio", "control_hz", "sensor_hz",
-                     "particle_radius_scale", "max_grip_force", "max_body_speed", "max_joint_speed")
+                     "particle_radius_scale", "max_grip_force", "max_body_speed", "max_joint_speed",
+                     "arm_stiffness")
 _POSITIVE_INTEGERS = ("solver_iterations", "image_width", "image_height", "stir_steps", "motion_steps")
 
 
@@ -84,6 +85,11 @@ class WorldConfig:
     # a spring-steel one does. Measured, it gets under fewer blocks than the rigid blade
     # (docs/demonstrations.md); the compliant wrist likewise, for the ladle.
     turner_flex: float = 0.0
+    # The arm's servo stiffness, as a multiple of the position gains in ``layout.NEXTAGE_ARM``
+    # (damping with its square root, so the damping ratio stays). Below 1 the arm is compliant:
+    # a tool aimed below a surface presses on it with a force that grows with the depth instead
+    # of jamming against it.
+    arm_stiffness: float = 1.0
 
     def __post_init__(self) -> None:
         """Refuse a setting the simulator cannot run with, naming the field."""

@@ -12,6 +12,7 @@ millilitres, while the particle count stays small enough for a CPU.
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -335,6 +336,34 @@ def random_ingredients(catalogue: Catalogue, count: int, seed: int) -> Catalogue
                                     amounts=(1.0,), description="drawn within the catalogue's ranges", **common)
         drawn[name] = ingredient
     return Catalogue(drawn)
+
+
+def catalogue_toml(catalogue: Catalogue) -> str:
+    """The catalogue as an ingredient file (``[[ingredient]]`` tables) that ``parse_catalogue``
+    reads back to the same ingredients: for writing drawn ingredients down where a study uses them."""
+
+    def value(item: Any) -> str:
+        if isinstance(item, bool):
+            return "true" if item else "false"
+        if isinstance(item, (int, float)):
+            return repr(item)
+        if isinstance(item, (tuple, list)):
+            return "[" + ", ".join(value(x) for x in item) + "]"
+        return json.dumps(str(item))  # a JSON string is a TOML basic string, escapes included
+
+    tables = []
+    for ingredient in catalogue:
+        fields: dict[str, Any] = {"name": ingredient.name, "kind": ingredient.kind.value,
+                                  "trained": ingredient.trained, "amounts": list(ingredient.amounts)}
+        if ingredient.kind.is_particles:
+            fields.update(bulk_density=ingredient.bulk_density, particle_radius=ingredient.particle_radius)
+        else:
+            fields.update(block_mass=ingredient.block_mass, block_size=list(ingredient.block_size),
+                          shape=ingredient.shape)
+        fields.update(friction=ingredient.friction, stiffness=ingredient.stiffness, condim=ingredient.condim,
+                      color=list(ingredient.color), description=ingredient.description)
+        tables.append("[[ingredient]]\n" + "".join(f"{key} = {value(item)}\n" for key, item in fields.items()))
+    return "\n".join(tables)
 
 
 def parse_catalogue(text: str, where: str) -> Catalogue:

@@ -234,9 +234,11 @@ PAD_SOLREF = (0.01, 1.0)
 PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 
 
-def add_robot(spec: mujoco.MjSpec, layout: KitchenLayout, wrist: tuple[float, float, float] | None = None) -> None:
+def add_robot(spec: mujoco.MjSpec, layout: KitchenLayout, wrist: tuple[float, float, float] | None = None,
+              stiffness: float = 1.0) -> None:
     """The Nextage Open's torso, head camera, right arm with its servos, gripper and sensors;
-    ``wrist`` (spring N/m, preload N, travel m) adds a compliant slide above the gripper."""
+    ``wrist`` (spring N/m, preload N, travel m) adds a compliant slide above the gripper;
+    ``stiffness`` scales the servos' position gains."""
     robot_geom = (ROBOT, ITEM)
     waist = spec.worldbody.add_body(name="waist", pos=[0, 0, layout.waist_height])
     _geom(waist, mujoco.mjtGeom.mjGEOM_BOX, (0.12, 0.16, 0.2), pos=(-0.06, 0, 0.1),
@@ -267,7 +269,8 @@ def add_robot(spec: mujoco.MjSpec, layout: KitchenLayout, wrist: tuple[float, fl
         link.inertia = [0.004, 0.004, 0.004]
         link.ipos = [0, 0, 0]
         actuator = spec.add_actuator(name=f"{name}_servo", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        actuator.set_to_position(kp=kp, kv=kv)
+        # scaled stiffness keeps its damping ratio: kv grows with the square root of kp
+        actuator.set_to_position(kp=kp * stiffness, kv=kv * math.sqrt(stiffness))
         actuator.ctrlrange = list(limits)
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         if index + 1 < len(NEXTAGE_ARM):
@@ -423,7 +426,7 @@ def build_spec(ingredient: Ingredient, count: int, config: WorldConfig, layout: 
 
     add_fixtures(spec, layout)
     wrist = (config.wrist_spring, config.wrist_preload, config.wrist_travel) if config.wrist_spring > 0 else None
-    add_robot(spec, layout, wrist)
+    add_robot(spec, layout, wrist, config.arm_stiffness)
     _add_ladle(spec, rest_pose(layout, "ladle")[0])
     _add_turner(spec, rest_pose(layout, "turner")[0], config.turner_flex)
     _add_spatula(spec, layout.spatula_parking)
