@@ -12,7 +12,7 @@ from tiny_model import tiny_trained_model
 from toolsense.cli import app
 from toolsense.errors import ToolsenseError
 from toolsense.experiments.generalization import generalization, generalization_trials, random_ingredient_file
-from toolsense.model import save_model
+from toolsense.model import load_model, save_model
 from toolsense.world import default_catalogue, load_catalogue
 from toolsense.world.ingredients import random_ingredients
 
@@ -70,6 +70,14 @@ def test_a_small_study_writes_records_latents_and_a_report_and_resumes(model_dir
     text = report.read_text()
     assert report == out / "report.md" and "cheese slice" in text and "Wilson" in text and "mean" in text
     assert (out / "stages.png").exists() and (out / "latent" / "latent_pca.png").exists()
+    # what each row rests on: the model, each condition's Cs(0) and feedback rate
+    assert summary["model"]["training_sequences"] == len(load_model(model_dir).latent_codes)
+    assert summary["conditions"]["fast"]["rests_on"]["slow_context"].startswith("the fast search from the learned")
+    assert summary["conditions"]["mean"]["rests_on"]["slow_context"] == "the mean of the training codes"
+    assert summary["conditions"]["fast"]["rests_on"]["generation_feedback_rates"] == [
+        load_model(model_dir).config.model.mtrnn.feedback_rate_generation]
+    assert "| condition | Cs(0) from | generation feedback rate |" in text and "no demonstrator in this study" in text
+    assert f"The model conditions ran `{model_dir}`" in text
 
     ran_again: list[str] = []
     generalization(model_dir, out, seeds=1, world_preset="tiny", conditions=("fast", "mean"),

@@ -167,11 +167,14 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
     for condition in conditions:
         if condition not in CONDITIONS:
             raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+    model_facts = None
     if any(condition != "demonstrator" for condition in conditions):  # refuse a misfit here, not in every worker
         from ..control.closed_loop import ClosedLoop
         from ..model import load_model
 
-        ClosedLoop(load_model(model_dir)).check_world(world_preset(settings.world_preset))
+        model = load_model(model_dir)
+        ClosedLoop(model).check_world(world_preset(settings.world_preset))
+        model_facts = _model_facts(model, model_dir)
     groups: dict[tuple[str, str, float], list[TrialSpec]] = {}
     for condition in conditions:
         for spec in specs:
@@ -188,6 +191,8 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
                 progress(f"{document['condition']} {document['ingredient']} {document['amount']:g} "
                          f"seed {document['requested_seed']}: {_outcome(document)}")
     summary = summarise(out, specs, conditions)
+    if model_facts is not None:
+        summary["model"] = model_facts
     if timings:
         valid = [t for t in timings if t]
         summary["timing_this_run"] = {
@@ -198,6 +203,16 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
     with atomic_path(out / "summary.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _model_facts(model: Any, model_dir: str | Path) -> dict[str, Any]:
+    """What the model conditions of a study rest on: the model's inputs, recipe and data."""
+    config = model.config
+    return {"path": str(model_dir), "encoder": config.model.cae.encoder, "modalities": config.model.modalities.label,
+            "motor_source": config.model.motor_source, "mtrnn_epochs": config.train.mtrnn_epochs,
+            "mtrnn_input_noise": config.train.mtrnn_input_noise,
+            "mtrnn_input_noise_blocks": list(config.train.mtrnn_input_noise_blocks),
+            "training_sequences": len(model.latent_codes)}
 
 
 def _outcome(document: dict[str, Any]) -> str:
@@ -260,8 +275,23 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
             "served_with_spill": sum(d["stages"].get("spilled_amount", 0.0) > 0 for d in served),
             "two_blocks_served_one": sum(d["stages"].get("unit") == "blocks" and d["stages"].get("amount") == 2
                                          and d["stages"].get("bowl_amount", 0.0) < 2 for d in served),
+            "rests_on": {"slow_context": slow_context_source(condition),
+                         "generation_feedback_rates": sorted({d["generation_feedback_rate"] for d in valid
+                                                              if d.get("generation_feedback_rate") is not None})},
         }
     return summary
+
+
+def slow_context_source(condition: str) -> str:
+    """Where a condition's Cs(0) comes from, in words: what its row of a study rests on."""
+    if condition == "demonstrator":
+        return "none: the scripted demonstrator's plan, from ground truth"
+    if condition in ("random", "mean"):
+        return {"random": "a training sequence's, drawn at random", "mean": "the mean of the training codes"}[condition]
+    search = search_settings(condition)
+    start = {"learned": "the learned codes that explain the stirring best", "zero": "Cs(0) = 0",
+             "random": "random points in the codes' box"}[search.fast_start]
+    return f"the {search.mode} search from " + ("Cs(0) = 0" if search.mode == "paper" else start)
 
 
 def _tally(table: dict[str, dict[str, Any]], key: str, document: dict[str, Any]) -> dict[str, Any]:

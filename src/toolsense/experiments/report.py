@@ -76,6 +76,34 @@ def _tolerance_lines(summary: dict[str, Any]) -> list[str]:
     return lines + [""] if lines else []
 
 
+def _rests_on(summary: dict[str, Any]) -> list[str]:
+    """Per condition: where its Cs(0) came from, the feedback rate it generated with, and its served
+    trials against the demonstrator's on the same worlds (when the study ran the demonstrator)."""
+    results = {c: r for c, r in summary["conditions"].items() if "rests_on" in r}
+    if not results:  # a summary written before these were recorded
+        return []
+    ceiling = summary["conditions"].get("demonstrator")
+    served_by_demo = ceiling["stages"]["success"]["successes"] if ceiling else None
+    lines = []
+    model = summary.get("model")
+    if model:
+        noise = (f"input noise {model['mtrnn_input_noise']:g} on {', '.join(model['mtrnn_input_noise_blocks'])}"
+                 if model["mtrnn_input_noise"] else "no input noise")
+        lines += [f"The model conditions ran `{model['path']}`: {model['encoder']} image features, "
+                  f"{model['modalities']}, {model['motor_source']} motor values, {noise}, "
+                  f"{model['mtrnn_epochs']} MTRNN epochs on {model['training_sequences']} training sequences.", ""]
+    lines += ["| condition | Cs(0) from | generation feedback rate | served / the demonstrator's on these worlds |",
+              "|---|---|---|---|"]
+    for condition, result in results.items():
+        rates = ", ".join(f"{rate:g}" for rate in result["rests_on"]["generation_feedback_rates"]) or "-"
+        served = result["stages"]["success"]["successes"]
+        against = (f"{served} / {served_by_demo} ({served / served_by_demo:.2f})" if served_by_demo
+                   else "no demonstrator in this study" if served_by_demo is None else f"{served} / 0")
+        lines.append(f"| {CONDITION_NAMES.get(condition, condition)} | {result['rests_on']['slow_context']} | "
+                     f"{rates} | {against} |")
+    return lines + [""]
+
+
 def _per_kind(summary: dict[str, Any]) -> list[str]:
     """Right tool first and served per ingredient kind, one row per condition."""
     results = {c: r for c, r in summary["conditions"].items() if r.get("per_kind")}
@@ -230,6 +258,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines += _stage_table(summary)
         seeds = sorted({seed for result in summary["conditions"].values() for seed in result["seeds"]})
         lines += ["", f"Seeds: {', '.join(str(s) for s in seeds)}.", ""]
+        lines += _rests_on(summary)
         lines += _tolerance_lines(summary)
         lines += _per_kind(summary)
         lines += _per_ingredient(summary, next(iter(summary["conditions"])))
