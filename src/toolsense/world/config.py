@@ -88,7 +88,7 @@ class WorldConfig:
     # The arm's servo stiffness, as a multiple of the position gains in ``layout.NEXTAGE_ARM``
     # (damping with its square root, so the damping ratio stays). Below 1 the arm is compliant:
     # a tool aimed below a surface presses on it with a force that grows with the depth instead
-    # of jamming against it.
+    # of jamming against it. Measured at 0.2, the ladle serves fewer, not more (docs/demonstrations.md).
     arm_stiffness: float = 1.0
 
     def __post_init__(self) -> None:
