@@ -97,3 +97,30 @@ def test_the_slide_aims_under_a_block_and_its_settings_take_effect(catalogue, wo
     turns = [sum(segment.duration for segment in Demonstrator(np.random.default_rng(0), slide=SlideSettings(
         turn_back_seconds_per_rad=rate)).segments(bread, choices)) for rate in (0.0, 1.0)]
     assert abs(yaw) > 0.01 and np.isclose(turns[1] - turns[0], abs(yaw) * choices.speed)
+
+
+def test_a_ladle_that_foresees_too_small_a_catch_scoops_again_within_the_episode(catalogue, world):
+    from toolsense.control.scripted import ScoopSettings, ladle_second_pass
+    from toolsense.world.tools import LEVEL_TILT, lowest_below_working_point, working_point
+
+    rice = Kitchen(catalogue["rice"], 300, world)
+    rice.perception_part(0)
+    once, one_pass = Demonstrator(np.random.default_rng(0)).plan(rice)
+    assert one_pass.second_pass_x is None and one_pass.first_catch_ml is None  # off by default: nobody looks
+    looked, seen = Demonstrator(np.random.default_rng(0), scoop=ScoopSettings(second_pass_below_ml=1e-9)).plan(rice)
+    assert seen.first_catch_ml is not None and seen.second_pass_x is None and np.array_equal(looked, once)
+    twice, two_passes = Demonstrator(np.random.default_rng(0), scoop=ScoopSettings(second_pass_below_ml=1e9)).plan(rice)
+    assert two_passes.second_pass_x is not None and abs(two_passes.second_pass_x - one_pass.approach_x) <= 0.0201
+    assert two_passes.speed < one_pass.speed  # quickened ...
+    assert twice.shape == once.shape  # ... so that the longer motion fits the episode
+    assert np.array_equal(twice[-2], twice[-1])  # its last step is already the padding: it ended in time
+    # the way back keeps the tipped cup's lowest point above the bed and the cup inside the pot
+    lay = rice.layout
+    bed = 300e-6 / (np.pi * lay.pot_radius ** 2)
+    segments = ladle_second_pass(lay, 20.0, lay.pot_center[0], lay.pot_center[0] - 0.02, LEVEL_TILT["ladle"], bed)
+    scoop = ScoopSettings()
+    entry = scoop.dig_tilt + scoop.entry_tip
+    back_end = segments[4].pose  # rise, then the glide's four parts
+    point = back_end.position + back_end.rotation @ working_point("ladle")
+    assert point[2] + lowest_below_working_point("ladle", entry) == pytest.approx(lay.pot_bottom_z + bed + 0.01)
+    assert np.hypot(*(point[:2] - np.array(lay.pot_center))) < lay.pot_radius - 0.03

@@ -41,9 +41,9 @@ from ..world.kinematics import ArmIK, IKError, Pose
 from ..world.judge import StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen, Observation
 from ..world.tools import LEVEL_TILT, TURNER_BLADE
-from ..world.truth import KitchenTruth
-from .scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, pick_from_rack, plan,
-                       pose_with_lowest_at, turn_in_place)
+from ..world.truth import LOCATIONS, KitchenTruth
+from .scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, ladle_second_pass,
+                       pick_from_rack, plan, pose_with_lowest_at, turn_in_place)
 from .tracking import BLIND, PlanFollower, TrackingSettings, smooth_joint_error
 
 VARIANTS = ("correct", "wrong_tool", "weak_grip", "wrong_tilt")
@@ -79,7 +79,9 @@ class DemoChoices:
     yaw_deg: float  # tool yaw while picking up (turner: slides along its blade toward a wall)
     lip_press_mm: float  # ladle: how far below the pot's bottom the lip is aimed (negative: above it)
     target_body: int | None  # the block aimed at (turner), else None
-    speed: float  # duration multiplier (natural variation of tempo)
+    speed: float  # duration multiplier (natural variation of tempo; quickened to fit a second pass)
+    first_catch_ml: float | None = None  # ladle: what the first pass was foreseen to catch, if looked at
+    second_pass_x: float | None = None  # ladle: world x of the second pass's lane, None: one pass
 
     def to_dict(self) -> dict[str, Any]:
         return {"policy": "scripted demonstrator", **asdict(self)}
@@ -142,7 +144,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
             short_of_centre = max(0.0, along + 0.01 - (reach - 0.004))  # the tip must end beyond the block's middle
             off_radius = abs(math.atan2(offset[0] * direction[1] - offset[1] * direction[0], offset @ direction))
             score = ((heel - wanted_heel) + 2.0 * short_of_centre + slide.yaw_cost * abs(yaw)
-                     + slide.radial_cost * off_radius)
+                     + slide.radial_cost * off_radius + slide.extent_cost * 2.0 * half_extent)
             start_heel = -reach if slide.from_wall else heel
             candidates.append((score, int(body_index), yaw, start_heel, reach - 0.004, offset - along * direction))
     if not candidates:
@@ -247,8 +249,12 @@ class Demonstrator:
                                         end=c.end_y - lay.pot_center[1], press=c.lip_press_mm / 1000.0,
                                         entry_tip=0.0 if c.variant == "wrong_tilt" else self.scoop.entry_tip)
             out += ladle_scoop(lay, g, c.approach_x, level, scoop, speed=s)
+            if c.second_pass_x is not None:
+                bed_depth = kitchen.amount * 1e-6 / (math.pi * lay.pot_radius ** 2)
+                out += ladle_second_pass(lay, g, c.approach_x, c.second_pass_x, level, bed_depth, scoop, speed=s)
             # rise straight up, but with the level cup's rim clear of the far wall
-            end_x, end_y = c.approach_x, min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
+            end_x = c.approach_x if c.second_pass_x is None else c.second_pass_x
+            end_y = min(c.end_y + scoop.advance, lay.pot_center[1] + lay.pot_radius - 0.052)
         else:
             press = bottom - self.slide.press
             # the blade tips up before it rises (wrong_tilt: down, so it leaves the pot already tipped)
@@ -291,18 +297,13 @@ class Demonstrator:
         sweeps close to the right arm's limits); the demonstrator then draws again, as a person
         would adjust, up to ``attempts`` times.
         """
-        hz = kitchen.config.control_hz
         for attempt in range(attempts):
             choices = self.choose(kitchen)
             try:
-                rack = plan(self.ik(kitchen), kitchen.arm_angles, kitchen.command[6], kitchen.command[7],
-                            pick_from_rack(kitchen.layout, choices.tool, choices.grip, speed=choices.speed), hz)
-                if choices.tool == "turner" and kitchen.ingredient.kind is Kind.BLOCK:
-                    with kitchen.lookahead(rack):  # a block may still be rolling: aim where it lies then
-                        choices = self._aim_slide(kitchen, choices, rank=attempt)
-                last = rack[-1]
-                rest = plan(self.ik(kitchen), last[:6], last[6], last[7], self.segments(kitchen, choices), hz)
-                actions = np.concatenate([rack, rest])
+                actions, choices = self._plan_choices(kitchen, choices, attempt)
+                if (self.scoop.second_pass_below_ml > 0 and choices.tool == "ladle" and choices.variant == "correct"
+                        and kitchen.ingredient.kind is not Kind.BLOCK):
+                    actions, choices = self._with_second_pass(kitchen, actions, choices, attempt)
                 break
             except IKError:
                 if attempt == attempts - 1:
@@ -311,6 +312,60 @@ class Demonstrator:
         if len(actions) < steps:
             actions = np.concatenate([actions, np.repeat(actions[-1:], steps - len(actions), axis=0)])
         return actions[:steps], choices
+
+
+    def _plan_choices(self, kitchen: Kitchen, choices: DemoChoices, attempt: int) -> tuple[np.ndarray, DemoChoices]:
+        """The whole motion for ``choices`` (the turner's slide aimed where the block will lie)."""
+        hz = kitchen.config.control_hz
+        rack = plan(self.ik(kitchen), kitchen.arm_angles, kitchen.command[6], kitchen.command[7],
+                    pick_from_rack(kitchen.layout, choices.tool, choices.grip, speed=choices.speed), hz)
+        if choices.tool == "turner" and kitchen.ingredient.kind is Kind.BLOCK:
+            with kitchen.lookahead(rack):  # a block may still be rolling: aim where it lies then
+                choices = self._aim_slide(kitchen, choices, rank=attempt)
+        last = rack[-1]
+        rest = plan(self.ik(kitchen), last[:6], last[6], last[7], self.segments(kitchen, choices), hz)
+        return np.concatenate([rack, rest]), choices
+
+    def _with_second_pass(self, kitchen: Kitchen, actions: np.ndarray, choices: DemoChoices,
+                          attempt: int) -> tuple[np.ndarray, DemoChoices]:
+        """Look into the ladle as the first pass turns up; scoop again beside it if it caught too little.
+
+        The look is a lookahead of the plan to the end of the first pass's turn-up, counting what
+        lies in the cup (ground truth, as a cook sees it). The second lane goes to the side of the
+        first with more of the ingredient left in the pot (a lane beyond the arm's reach gives way
+        to the other side, then to the same lane, then to one pass); the tempo quickens so that
+        the longer motion still ends within the episode.
+        """
+        hz = kitchen.config.control_hz
+        parts = (pick_from_rack(kitchen.layout, "ladle", choices.grip, speed=choices.speed)
+                 + ladle_scoop(kitchen.layout, choices.grip, choices.approach_x, LEVEL_TILT["ladle"], self.scoop,
+                               speed=choices.speed))
+        scooped = sum(max(1, int(round(segment.duration * hz))) for segment in parts)  # as ``plan`` counts steps
+        with kitchen.lookahead(actions[:scooped]):
+            truth = KitchenTruth(kitchen)
+            caught = truth.ground_truth().amount("ladle")
+            left = kitchen.ingredient_positions()[truth.classify_ingredient() == LOCATIONS.index("pot")]
+        choices = dataclasses.replace(choices, first_catch_ml=round(caught, 1))
+        if caught >= self.scoop.second_pass_below_ml:
+            return actions, choices
+        side = 1.0 if np.sum(left[:, 0] > choices.approach_x) >= np.sum(left[:, 0] < choices.approach_x) else -1.0
+        for lane in (choices.approach_x + side * self.scoop.second_pass_lane,
+                     choices.approach_x - side * self.scoop.second_pass_lane, choices.approach_x):
+            try:
+                return self._fit_in_episode(kitchen, dataclasses.replace(choices, second_pass_x=round(lane, 4)), attempt)
+            except IKError:
+                continue
+        return actions, choices
+
+    def _fit_in_episode(self, kitchen: Kitchen, choices: DemoChoices, attempt: int) -> tuple[np.ndarray, DemoChoices]:
+        """The plan for ``choices`` at the tempo that ends it within the episode (steps scale with it)."""
+        budget = kitchen.config.motion_steps - 1
+        for _ in range(3):  # up to the steps' rounding
+            actions, planned = self._plan_choices(kitchen, choices, attempt)
+            if len(actions) <= budget:
+                break
+            choices = dataclasses.replace(choices, speed=round(choices.speed * budget / len(actions), 3))
+        return actions, planned
 
 
 def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",

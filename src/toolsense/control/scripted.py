@@ -8,6 +8,7 @@ every 10 Hz sample into joint targets. Nothing here cheats: the resulting action
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -130,6 +131,13 @@ class ScoopSettings:
     turn_steps: int = 6
     turn_seconds: float = 2.4
     sweep_seconds: float = 3.0
+    # A catch foreseen smaller than ``second_pass_below_ml`` (0: never) is scooped again, as a cook
+    # who looks into the ladle would (``ladle_second_pass``, in a lane ``second_pass_lane`` m to
+    # the side with more left in it), the whole motion's tempo quickened to end within the episode.
+    # Measured, it loses the ladle at the second turn-up (docs/demonstrations.md), so it is off.
+    second_pass_below_ml: float = 0.0
+    second_pass_lane: float = 0.02
+    second_pass_seconds: float = 7.5
 
     def press_for(self, amount_ml: float, bulk_density: float) -> float:
         """How far below the pot's bottom the lip is aimed for ``amount_ml`` of a bed this dense (g/ml)."""
@@ -180,6 +188,10 @@ class SlideSettings:
     # m of lost room worth one radian between the slide and the pot's radius through the block
     # (pushed off its radius, a block against the round wall may slide along it; docs/demonstrations.md)
     radial_cost: float = 0.0
+    # m of lost room worth one m of the block's extent along the slide: pushed against the wall, a
+    # block that lies along the slide overhangs the blade's heel and slides off it as the blade tips
+    # up. Measured over the six blocks, 3 seeds: 26 of 36 served at 1.0, 29 at 0.3, 28 at 0.
+    extent_cost: float = 0.0
     # Start with the heel at the near wall wherever the block lies along the slide (the blade then
     # pushes it to the far wall), instead of with the tip 6 mm short of the block.
     from_wall: bool = False
@@ -199,21 +211,58 @@ class SlideSettings:
 def ladle_scoop(layout: KitchenLayout, grip: float, x: float, level_tilt: float,
                 settings: ScoopSettings = ScoopSettings(), speed: float = 1.0) -> list[Segment]:
     """From above the pot: down into the bed, sweep, turn level (``level_tilt``) and rise."""
-    _, py = layout.pot_center
-    bottom = layout.pot_bottom_z - settings.press
-    rim = layout.pot_bottom_z + layout.pot_height
     s = settings
+    above = _scoop_pose(layout, x, s.start, layout.pot_bottom_z + layout.pot_height + 0.03, s.dig_tilt + s.entry_tip)
+    return [Segment(2.0 * speed, above, 0.0, grip),
+            *_dig(layout, grip, x, level_tilt, s, speed, (1.5, s.sweep_seconds, s.turn_seconds))]
 
-    def at(duration: float, y: float, z_lowest: float, tilt: float) -> Segment:
-        return Segment(duration * speed, pose_with_lowest_at("ladle", x, py + y, z_lowest, tilt), 0.0, grip)
 
+def ladle_second_pass(layout: KitchenLayout, grip: float, from_x: float, x: float, level_tilt: float,
+                      bed_depth: float, settings: ScoopSettings = ScoopSettings(), speed: float = 1.0) -> list[Segment]:
+    """After ``ladle_scoop`` (in the lane at ``from_x``): scoop again in the lane at ``x``.
+
+    The cup rises and glides back over the bed, ``bed_depth`` m deep, tipping forward on the way
+    (tipped in place at the far wall, the grip point would be beyond the arm's reach; turned in one
+    segment, the rim would swing through the bottom), then digs as the first pass did, its sweep
+    shortened to keep the rim off the round wall; ``second_pass_seconds`` in all.
+    """
+    s = settings
+    offset = x - layout.pot_center[0]
+    room = math.sqrt(max((layout.pot_radius - LADLE_WALL_CLEARANCE) ** 2 - offset ** 2, 0.0))
+    lane = dataclasses.replace(s, start=max(s.start, -room), end=min(s.end, room - s.advance))
+    rise, back, down, sweep, turn = (s.second_pass_seconds * share for share in SECOND_PASS_SHARES)
     entry = s.dig_tilt + s.entry_tip
-    out = [at(2.0, s.start, rim + 0.03, entry), at(1.5, s.start, bottom, entry),
-           at(s.sweep_seconds, s.end, bottom, s.dig_tilt)]
+    # the working point's height that keeps the tipped cup's lowest point 1 cm over the bed
+    z = layout.pot_bottom_z + bed_depth + 0.01 - lowest_below_working_point("ladle", entry)
+    _, py = layout.pot_center
+    turned_up = np.array([from_x, py + s.end + s.advance, z])
+    return [Segment(rise * speed, grip_pose_for_tool("ladle", turned_up, level_tilt), 0.0, grip),
+            *glide("ladle", turned_up, np.array([x, py + lane.start, z]), grip, back * speed, (level_tilt, entry), steps=4),
+            *_dig(layout, grip, x, level_tilt, lane, speed, (down, sweep, turn))]
+
+
+# Closest the ladle cup's centre comes to the pot's wall (m): the rim's radius and a few mm.
+LADLE_WALL_CLEARANCE = 0.04
+# The second pass's parts, as shares of its duration: rise, back (tipping forward), down, sweep, turn up.
+SECOND_PASS_SHARES = (0.08, 0.253, 0.134, 0.293, 0.24)
+
+
+def _scoop_pose(layout: KitchenLayout, x: float, y: float, z_lowest: float, tilt: float) -> Pose:
+    return pose_with_lowest_at("ladle", x, layout.pot_center[1] + y, z_lowest, tilt)
+
+
+def _dig(layout: KitchenLayout, grip: float, x: float, level_tilt: float, s: ScoopSettings, speed: float,
+         seconds: tuple[float, float, float]) -> list[Segment]:
+    """Down onto the bottom at the sweep's start, sweep along +y, turn the cup up and rise."""
+    down, sweep, turn = seconds
+    bottom = layout.pot_bottom_z - s.press
+    out = [Segment(down * speed, _scoop_pose(layout, x, s.start, bottom, s.dig_tilt + s.entry_tip), 0.0, grip),
+           Segment(sweep * speed, _scoop_pose(layout, x, s.end, bottom, s.dig_tilt), 0.0, grip)]
     for j in range(1, s.turn_steps + 1):
         f = j / s.turn_steps
-        out.append(at(s.turn_seconds / s.turn_steps, s.end + s.advance * f, bottom + s.rise * f,
-                      s.dig_tilt + (level_tilt - s.dig_tilt) * f))
+        pose = _scoop_pose(layout, x, s.end + s.advance * f, bottom + s.rise * f,
+                           s.dig_tilt + (level_tilt - s.dig_tilt) * f)
+        out.append(Segment(turn / s.turn_steps * speed, pose, 0.0, grip))
     return out
 
 
@@ -224,12 +273,20 @@ def turn_in_place(tool: str, point: np.ndarray, grip: float, duration: float, ti
     In short segments: one long segment would move the grip point in a straight line while the
     rotation turns, swinging the working end through whatever lies below it.
     """
+    return glide(tool, point, point, grip, duration, tilts, yaws, steps)
+
+
+def glide(tool: str, start: np.ndarray, end: np.ndarray, grip: float, duration: float, tilts: tuple[float, float],
+          yaws: tuple[float, float] = (0.0, 0.0), steps: int = 5) -> list[Segment]:
+    """Move the working point from ``start`` to ``end`` while turning, in ``steps`` short segments
+    (the working end then follows the line instead of swinging about the grip point)."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
     out = []
     for j in range(1, steps + 1):
         f = j / steps
         tilt = tilts[0] + (tilts[1] - tilts[0]) * f
         yaw = yaws[0] + (yaws[1] - yaws[0]) * f
-        out.append(Segment(duration / steps, grip_pose_for_tool(tool, point, tilt, yaw), 0.0, grip))
+        out.append(Segment(duration / steps, grip_pose_for_tool(tool, start + (end - start) * f, tilt, yaw), 0.0, grip))
     return out
 
 
