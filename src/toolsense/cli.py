@@ -83,6 +83,18 @@ def ingredients(ingredients_file: Optional[Path] = typer.Option(None, "--ingredi
         typer.echo(line)
 
 
+@app.command()
+def models() -> None:
+    """List the models that ship with toolsense (use one as ``--model builtin:NAME``)."""
+    from .model.builtin import BUILTIN_MODELS, BUILTIN_PREFIX, builtin_model_dir
+
+    rows = [("model", "world", "what it is", "model card")]
+    for name, shipped in BUILTIN_MODELS.items():
+        rows.append((BUILTIN_PREFIX + name, shipped.world, shipped.summary, str(builtin_model_dir(name) / "README.md")))
+    for line in _table(rows):
+        typer.echo(line)
+
+
 def _table(rows: list[tuple[str, ...]]) -> list[str]:
     """``rows`` as lines of left-aligned columns, each as wide as its longest cell, so a long
     ingredient name from a user's file cannot push the other columns out of line."""
@@ -328,7 +340,7 @@ def _check_sensor_balance(sensor_balance: str) -> None:
 
 @app.command()
 def run(
-    model: Path = typer.Option(..., help="model folder (from `toolsense train`)"),
+    model: Path = typer.Option(..., help="model folder (from `toolsense train`), or builtin:quick (`toolsense models`)"),
     ingredient: str = typer.Option(..., help="catalogue name (or one from --ingredients)"),
     amount: Optional[float] = typer.Option(None, help="ml or blocks; default: the largest listed"),
     seed: int = typer.Option(0, min=0, help="trial seed"),

@@ -132,12 +132,15 @@ def save_model(model: TrainedModel, directory: Path | str) -> Path:
 
 def load_model(directory: Path | str, *, device: torch.device | str | None = None,
                modalities: Modalities | None = None) -> TrainedModel:
-    """Read a model directory, checking every file; ``modalities`` (if given) must match.
+    """Read a model directory (or ``builtin:NAME``, a shipped one), checking every file;
+    ``modalities`` (if given) must match.
 
     ``device`` defaults to the configuration's (``auto``: CUDA when present); a CUDA device this
     machine lacks (a model trained elsewhere) falls back to the CPU.
     """
-    directory = Path(directory)
+    from .builtin import model_path  # the shipped models live in a subpackage that imports this one
+
+    directory = model_path(directory)
     if not directory.is_dir():
         raise ModelFormatError(f"{directory}: not a model directory")
     document = _read_model_json(directory / MODEL_JSON)
