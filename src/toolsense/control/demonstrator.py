@@ -313,7 +313,6 @@ class Demonstrator:
             actions = np.concatenate([actions, np.repeat(actions[-1:], steps - len(actions), axis=0)])
         return actions[:steps], choices
 
-
     def _plan_choices(self, kitchen: Kitchen, choices: DemoChoices, attempt: int) -> tuple[np.ndarray, DemoChoices]:
         """The whole motion for ``choices`` (the turner's slide aimed where the block will lie)."""
         hz = kitchen.config.control_hz
