@@ -120,3 +120,9 @@ def test_random_ingredients_run_beside_the_others_written_down_and_resumable(mod
     assert ran_again == []
     with pytest.raises(ToolsenseError, match=r"ingredients\.toml: field 'ingredient': drawn with other settings"):
         random_ingredient_file(out / "random_ingredients", 2, 4)
+    other_seed: list[str] = []
+    with pytest.raises(ToolsenseError, match="drawn with other settings"):  # refused before any trial runs
+        generalization(model_dir, out, seeds=2, world_preset="tiny", conditions=("mean",),
+                       ingredients_file=str(own_file), random_count=2, random_seed=4, workers=1,
+                       progress=other_seed.append)
+    assert other_seed == []

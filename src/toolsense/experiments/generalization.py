@@ -83,6 +83,8 @@ def generalization(model_dir: str | Path, out: str | Path, *, seeds: int, world_
     out = Path(out)
     settings = EvaluateSettings(world_preset=world_preset)
     specs = generalization_trials(seeds, ingredients_file)
+    random_dir = out / RANDOM_STUDY  # the draw is written down (or a different one refused) before any trial
+    drawn = random_ingredient_file(random_dir, random_count, random_seed) if random_count > 0 else None
     latent_dir = _study(model_dir, out, seeds, conditions, ingredients_file, settings, workers, progress)
     names = ", ".join(sorted({spec.ingredient for spec in specs}))
     source = f"from `{ingredients_file}`" if ingredients_file else "the catalogue's untrained ones"
@@ -90,9 +92,7 @@ def generalization(model_dir: str | Path, out: str | Path, *, seeds: int, world_
               f"{seeds} seed(s) per ingredient; ingredients ({source}): {names}, each at its largest amount. "
               f"Conditions: {', '.join(conditions)}."]
     studies = {"untrained ingredients": out}
-    if random_count > 0:
-        random_dir = out / RANDOM_STUDY
-        drawn = random_ingredient_file(random_dir, random_count, random_seed)
+    if drawn is not None:
         _study(model_dir, random_dir, seeds, conditions, str(drawn), settings, workers, progress)
         studies[f"random ingredients ({random_count}, seed {random_seed})"] = random_dir
         header.append(f"Random ingredients: {random_count} drawn with seed {random_seed} within the catalogue's "
