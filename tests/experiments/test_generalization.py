@@ -11,6 +11,7 @@ import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
 from toolsense.cli import app
 from toolsense.errors import ToolsenseError
+from toolsense.experiments.evaluate import EvaluateSettings, evaluate
 from toolsense.experiments.generalization import generalization, generalization_trials, random_ingredient_file
 from toolsense.model import load_model, save_model
 from toolsense.world import default_catalogue, load_catalogue
@@ -126,3 +127,14 @@ def test_random_ingredients_run_beside_the_others_written_down_and_resumable(mod
                        ingredients_file=str(own_file), random_count=2, random_seed=4, workers=1,
                        progress=other_seed.append)
     assert other_seed == []
+
+
+def test_a_demonstrator_only_run_keeps_what_the_summary_said_of_the_model(model_dir, own_file, tmp_path):
+    out = tmp_path / "study"
+    specs = generalization_trials(1, str(own_file))
+    first = evaluate(model_dir, out, specs, ("mean",), workers=1, ingredients_file=str(own_file),
+                     settings=EvaluateSettings(world_preset="tiny"))
+    again = evaluate(model_dir, out, specs, ("demonstrator",), workers=1, ingredients_file=str(own_file),
+                     settings=EvaluateSettings(world_preset="tiny"))
+    assert again["model"] == first["model"] and set(again["conditions"]) == {"mean", "demonstrator"}
+    assert again["conditions"]["demonstrator"]["rests_on"]["slow_context"].startswith("none")

@@ -191,6 +191,8 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
                 progress(f"{document['condition']} {document['ingredient']} {document['amount']:g} "
                          f"seed {document['requested_seed']}: {_outcome(document)}")
     summary = summarise(out, specs, conditions)
+    if model_facts is None:  # a demonstrator-only run keeps what an earlier run said of the model
+        model_facts = _earlier_model_facts(out / "summary.json")
     if model_facts is not None:
         summary["model"] = model_facts
     if timings:
@@ -203,6 +205,15 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
     with atomic_path(out / "summary.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _earlier_model_facts(path: Path) -> dict[str, Any] | None:
+    try:
+        earlier = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    facts = earlier.get("model") if isinstance(earlier, dict) else None
+    return facts if isinstance(facts, dict) else None
 
 
 def _model_facts(model: Any, model_dir: str | Path) -> dict[str, Any]:
