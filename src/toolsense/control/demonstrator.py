@@ -43,7 +43,7 @@ from ..world.kitchen import Kitchen, Observation
 from ..world.tools import LEVEL_TILT, TURNER_BLADE
 from ..world.truth import LOCATIONS, KitchenTruth
 from .scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, ladle_second_pass,
-                       pick_from_rack, plan, pose_with_lowest_at, turn_in_place)
+                       pick_from_rack, plan, pose_with_lowest_at, segment_steps, turn_in_place)
 from .tracking import BLIND, PlanFollower, TrackingSettings, smooth_joint_error
 
 VARIANTS = ("correct", "wrong_tool", "weak_grip", "wrong_tilt")
@@ -339,7 +339,7 @@ class Demonstrator:
         parts = (pick_from_rack(kitchen.layout, "ladle", choices.grip, speed=choices.speed)
                  + ladle_scoop(kitchen.layout, choices.grip, choices.approach_x, LEVEL_TILT["ladle"], self.scoop,
                                speed=choices.speed))
-        scooped = sum(max(1, int(round(segment.duration * hz))) for segment in parts)  # as ``plan`` counts steps
+        scooped = sum(segment_steps(segment, hz) for segment in parts)
         with kitchen.lookahead(actions[:scooped]):
             truth = KitchenTruth(kitchen)
             caught = truth.ground_truth().amount("ladle")

@@ -54,6 +54,11 @@ def _ease(s: float) -> float:
     return 0.5 - 0.5 * math.cos(math.pi * min(max(s, 0.0), 1.0))
 
 
+def segment_steps(segment: Segment, control_hz: float) -> int:
+    """How many control steps ``plan`` spends on ``segment`` (at least one)."""
+    return max(1, int(round(segment.duration * control_hz)))
+
+
 def plan(ik: ArmIK, start_q: np.ndarray, start_opening: float, start_grip: float, segments: list[Segment],
          control_hz: float = 10.0) -> np.ndarray:
     """Actions (N, 8) for the segments, starting from arm angles ``start_q``."""
@@ -62,7 +67,7 @@ def plan(ik: ArmIK, start_q: np.ndarray, start_opening: float, start_grip: float
     opening, grip = start_opening, start_grip
     actions = []
     for segment in segments:
-        steps = max(1, int(round(segment.duration * control_hz)))
+        steps = segment_steps(segment, control_hz)
         slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([pose.rotation, segment.pose.rotation])))
         try:
             path = []

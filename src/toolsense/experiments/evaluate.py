@@ -73,12 +73,17 @@ def record_path(out: Path, condition: str, spec: TrialSpec) -> Path:
     return out / condition / f"{spec.stem}.json"
 
 
-def _read_record(path: Path) -> dict[str, Any] | None:
-    """A finished trial's record, or None if absent or unreadable (then it is run again)."""
+def _read_json(path: Path) -> Any:
+    """The JSON in ``path``, or None if absent or unreadable."""
     try:
-        record = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
+
+
+def _read_record(path: Path) -> dict[str, Any] | None:
+    """A finished trial's record, or None if absent or unreadable (then it is run again)."""
+    record = _read_json(path)
     return record if isinstance(record, dict) and "status" in record else None
 
 
@@ -208,10 +213,7 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
 
 
 def _earlier_model_facts(path: Path) -> dict[str, Any] | None:
-    try:
-        earlier = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
+    earlier = _read_json(path)
     facts = earlier.get("model") if isinstance(earlier, dict) else None
     return facts if isinstance(facts, dict) else None
 

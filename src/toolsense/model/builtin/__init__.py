@@ -44,11 +44,4 @@ def model_path(path: str | Path) -> Path:
     return builtin_model_dir(text[len(BUILTIN_PREFIX):]) if text.startswith(BUILTIN_PREFIX) else Path(path)
 
 
-def builtin_world(path: str | Path) -> str | None:
-    """The world preset a ``builtin:NAME`` model runs in; None for a model folder."""
-    text = str(path)
-    return BUILTIN_MODELS[text[len(BUILTIN_PREFIX):]].world if text.startswith(BUILTIN_PREFIX) \
-        and text[len(BUILTIN_PREFIX):] in BUILTIN_MODELS else None
-
-
-__all__ = ["BUILTIN_MODELS", "BUILTIN_PREFIX", "BuiltinModel", "builtin_model_dir", "builtin_world", "model_path"]
+__all__ = ["BUILTIN_MODELS", "BUILTIN_PREFIX", "BuiltinModel", "builtin_model_dir", "model_path"]
