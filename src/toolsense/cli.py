@@ -584,7 +584,10 @@ def experiment_latent(
 def experiment_ablation(
     data: Path = typer.Option(..., help="dataset folder (from `toolsense collect`)"),
     out: Path = typer.Option(..., help="folder for one model and one study per input set (a rerun resumes)"),
-    preset: str = typer.Option("quick", help="model preset"),
+    preset: str = typer.Option("quick", help="model preset every input set trains with"),
+    recipe: Optional[Path] = typer.Option(None, help="instead of --preset: a finished model on DATA whose "
+                                          "configuration every input set trains with (its modalities replaced); "
+                                          "it stands for its own input set"),
     world: str = typer.Option("quick", help="world preset of the trials (the one the data was recorded in)"),
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
     seeds: int = typer.Option(2, min=1, max=1000, help="seeds per ingredient and amount"),
@@ -593,10 +596,11 @@ def experiment_ablation(
     workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
 ) -> None:
     """Experiment 2: one model per input set, each run on the trained ingredients; writes OUT/report.md."""
-    from .experiments.ablation import INPUT_SETS, ablation as run_ablation
+    from .experiments.ablation import INPUT_SETS, ablation as run_ablation, recipe_of
     from .experiments.evaluate import EvaluateSettings, default_trials
     from .experiments.report import write_report
     from .model.config import Modalities
+    from .model.presets import preset as model_preset
     from .world import world_preset
 
     chosen = INPUT_SETS if sets is None else tuple(item.strip() for item in sets.split(";") if item.strip())
@@ -604,10 +608,18 @@ def experiment_ablation(
         Modalities.parse(item)
     world_preset(world)
     specs = default_trials(trials, seeds)
+    trained: dict[str, Path] = {}
+    if recipe is None:
+        config = model_preset(preset)
+        described = f"model preset `{preset}`"
+    else:
+        config, own_set = recipe_of(recipe, data)
+        trained[own_set] = recipe
+        described = f"the recipe of `{recipe}` (its input set is that model)"
     _output_folder(out)
-    studies = run_ablation(data, out, specs, model_preset_name=preset, input_sets=chosen, workers=workers,
-                           settings=EvaluateSettings(world_preset=world), progress=typer.echo)
-    report = write_report(out, {}, None, [f"Modality ablation: model preset `{preset}`, world `{world}`, "
+    studies = run_ablation(data, out, specs, recipe=config, input_sets=chosen, workers=workers,
+                           settings=EvaluateSettings(world_preset=world), trained=trained, progress=typer.echo)
+    report = write_report(out, {}, None, [f"Modality ablation: {described}, world `{world}`, "
                                           f"trials `{trials}`, {seeds} seed(s)."], ablation=studies)
     typer.echo(f"report: {report}")
 

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 from typer.testing import CliRunner
 
 import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
 from toolsense.cli import app
+from toolsense.experiments.datasets import load_sequences
+from toolsense.model.config import RunConfig
+from toolsense.model.training import train_model
 
 
 def test_ablation_trains_and_studies_each_input_set(tmp_path):
@@ -29,3 +33,38 @@ def test_ablation_trains_and_studies_each_input_set(tmp_path):
     assert "more than double every other" in report
     bad = CliRunner().invoke(app, [*command[:-4], "--sets", "smell", "--workers", "1"])
     assert bad.exit_code == 2 and "smell" in bad.output
+
+
+def test_ablation_takes_a_finished_models_recipe(tmp_path):
+    """``--recipe MODEL``: every set trains with MODEL's configuration (its modalities replaced),
+    MODEL stands for its own set, and a model trained on other data is refused in one line."""
+    tiny_trained_model(tmp_path / "tiny")
+    recipe = tmp_path / "tiny" / "model"
+    config = json.loads((recipe / "model.json").read_text())["config"]
+    config["train"]["mtrnn_epochs"] = 40  # a recipe that differs from the preset it came from
+    config["train"]["mtrnn_input_noise"] = 0.1
+    changed = tmp_path / "changed"
+    changed.mkdir()
+    (changed / "config.json").write_text(json.dumps(config))
+    run = RunConfig.from_json((changed / "config.json").read_text())
+    sequences = load_sequences(tmp_path / "tiny" / "data", run.model.cae.image_height, run.model.cae.image_width,
+                               run.model.motor_source, run.model.motor_space)
+    train_model(sequences, run, changed / "model")
+    out = tmp_path / "ablation"
+    command = ["experiment", "ablation", "--data", str(tmp_path / "tiny" / "data"), "--out", str(out),
+               "--recipe", str(changed / "model"), "--world", "tiny", "--trials", "rice", "--seeds", "1",
+               "--sets", "image,force,tactile;force,tactile", "--workers", "1"]
+    result = CliRunner().invoke(app, command)
+    assert result.exit_code == 0, result.output
+    assert not (out / "image+force+tactile" / "model").exists()  # the recipe's own model stands for its set
+    trained = json.loads((out / "force+tactile" / "model" / "model.json").read_text())["config"]
+    assert trained["train"] == config["train"]
+    assert trained["model"]["modalities"] == {"image": False, "force": True, "tactile": True}
+    assert "the recipe of" in (out / "report.md").read_text()
+
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy(tmp_path / "tiny" / "data" / "rice_300_rep0.h5", other)  # one of the two episodes only
+    refused = CliRunner().invoke(app, ["experiment", "ablation", "--data", str(other), "--out", str(tmp_path / "no"),
+                                       "--recipe", str(changed / "model"), "--world", "tiny", "--trials", "rice"])
+    assert refused.exit_code == 2 and "trained on other data" in refused.output and "Traceback" not in refused.output

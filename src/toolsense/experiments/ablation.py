@@ -3,9 +3,11 @@ trained ingredients (paper, Sec. VI-B: image+force+tactile reached 71.7 % full s
 double every other set; force+tactile never picked up or poured).
 
 For each input set, a model is trained on the same demonstrations (``ablation/<set>/model``) and
-studied with ``toolsense evaluate``'s machinery (``ablation/<set>/eval``), both resumable. Each set
-trains its own CAE: sharing the image set's would save one CAE training per set with images, but
-the training state is tied to the whole configuration, modalities included.
+studied with ``toolsense evaluate``'s machinery (``ablation/<set>/eval``), both resumable. Every set
+trains with one recipe, the configuration of a preset or of a finished model (``--recipe``), with
+only its modalities replaced, so that the sets differ in their inputs alone. Each set trains its
+own image encoder: sharing the image set's would save one training per set with images, but the
+training state is tied to the whole configuration, modalities included.
 """
 
 from __future__ import annotations
@@ -13,9 +15,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-from ..model.config import EXPERIMENT_2_INPUT_SETS, Modalities
-from ..model.presets import preset as model_preset
-from ..model.training import train_model
+from ..model.checkpoint import MODEL_JSON, load_model
+from ..model.config import EXPERIMENT_2_INPUT_SETS, Modalities, RunConfig
+from ..model.training import TrainingStateError, data_fingerprint, train_model
 from .datasets import load_sequences
 from .evaluate import EvaluateSettings, TrialSpec, evaluate
 
@@ -27,15 +29,32 @@ def set_folder(name: str) -> str:
     return name.replace(",", "+")
 
 
-def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name: str = "quick",
+def recipe_of(model_dir: Path, data: Path) -> tuple[RunConfig, str]:
+    """(configuration, input set) of a finished model trained on ``data``: the ablation's recipe.
+
+    A model trained on other demonstrations is refused, since its set would then differ from the
+    others in more than its inputs.
+    """
+    model = load_model(model_dir, device="cpu")
+    config = model.config
+    cae = config.model.cae
+    sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
+                               config.model.motor_space)
+    if data_fingerprint(sequences) != model.data_fingerprint:
+        raise TrainingStateError(f"{Path(model_dir) / MODEL_JSON}: field 'training_data.fingerprint': "
+                                 f"it was trained on other data than {data}")
+    return config, ",".join(config.model.modalities.names)
+
+
+def ablation(data: Path, out: Path, specs: list[TrialSpec], *, recipe: RunConfig,
              input_sets: tuple[str, ...] = INPUT_SETS, workers: int = 2,
              settings: EvaluateSettings = EvaluateSettings(), trained: dict[str, Path] | None = None,
              studies: dict[str, Path] | None = None,
              progress: Callable[[str], None] = lambda line: None) -> dict[str, Path]:
     """Train and study every input set; returns input set -> its study folder.
 
-    ``trained`` maps input sets to models already trained on ``data`` with ``model_preset_name``
-    (the main model of a study: image+force+tactile), which are studied instead of retrained;
+    Each set trains with ``recipe``, its modalities replaced. ``trained`` maps input sets to models
+    already trained on ``data`` with that recipe (the main model of a study: image+force+tactile), which are studied instead of retrained;
     ``studies`` maps input sets to study folders to use instead of ``<set>/eval`` (the main study's,
     whose ``fast`` trials on ``specs`` are then not run again).
     """
@@ -46,7 +65,7 @@ def ablation(data: Path, out: Path, specs: list[TrialSpec], *, model_preset_name
         model_dir = (trained or {}).get(name)
         if model_dir is None:
             model_dir = folder / "model"
-            config = model_preset(model_preset_name, Modalities.parse(name))
+            config = recipe.with_modalities(Modalities.parse(name))
             if sequences is None:
                 cae = config.model.cae
                 sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,

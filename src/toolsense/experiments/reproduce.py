@@ -158,7 +158,7 @@ def reproduce(run_dir: str | Path, preset_name: str, *, workers: int = 2, with_a
         tick = time.perf_counter()
         with display.step("modality ablation", len(INPUT_SETS)) as advance:
             studies = ablation(data, run_dir / "ablation", default_trials(chosen.trained, chosen.seeds),
-                               model_preset_name=chosen.model, workers=workers, settings=settings,
+                               recipe=config, workers=workers, settings=settings,
                                trained={"image,force,tactile": model_dir},
                                studies={"image,force,tactile": trained_study},
                                progress=lambda line: (progress(line), advance(line)))
