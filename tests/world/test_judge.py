@@ -7,7 +7,9 @@ import numpy as np
 from toolsense.world import Kitchen, KitchenTruth
 from toolsense.world.judge import TrialMonitor
 from toolsense.world.kinematics import ArmIK
-from toolsense.world.tools import LEVEL_TILT
+from toolsense.world.tools import LADLE_CUP_DEPTH, LADLE_CUP_RADIUS, LEVEL_TILT, ladle_cup_frame
+from toolsense.world.scene import ingredient_extent
+from toolsense.world.truth import LOCATIONS
 from toolsense.control.scripted import Segment, grip_pose_for_tool, pick_from_rack, plan
 
 from world_helpers import positions_in_ladle_cup
@@ -182,6 +184,19 @@ def test_a_second_scoop_after_an_empty_first_picks_the_ingredient_up(catalogue):
     assert empty.failure == "picking_up: 20 ml on the tool when it left the pot"
 
 
+def test_what_the_bowl_gained_was_picked_up_even_if_it_rode_outside_the_cup(catalogue):
+    """Grains on the cup's outside leave the pot uncounted and drop into the bowl on the way: the
+    bowl's gain over the motion part is a load the tool carried out."""
+    outside = _judge_script(catalogue, "rice", 300, _serve("ladle", [4], bowl=6))  # 40 ml counted, 60 served
+    assert outside.picking_up and outside.success and outside.picked_amount == 60
+    before = [{"held": None, "counts": {"bowl": 2}}]  # 20 ml in the bowl before the motion part (the stirring's)
+    gained = _judge_script(catalogue, "rice", 300, before + _serve("ladle", [4], bowl=6))
+    assert gained.picked_amount == 40 and not gained.picking_up
+    never_out = _judge_script(catalogue, "rice", 300, [{"held": "ladle", "on_rack": True}] * 3
+                              + [{"held": "ladle", "end_height": 0.05, "counts": {"bowl": 6}}] * 3)
+    assert never_out.failure == "picking_up: the tool never left the pot with a load"
+
+
 def test_a_tool_dropped_in_the_simulator_and_put_back_fails_at_grasping(catalogue, tiny):
     kitchen, ik, monitor = _after_gap(catalogue, tiny, "rice", 300)
     lay = kitchen.layout
@@ -200,3 +215,27 @@ def test_a_tool_dropped_in_the_simulator_and_put_back_fails_at_grasping(catalogu
     record = monitor.verdict()
     assert record.held_at_end == "ladle" and not record.tool_grasping
     assert record.failure.startswith("tool_grasping: dropped at motion step") and record.failure.endswith("grasped again later")
+
+
+def test_a_heap_over_the_ladles_rim_is_its_load(catalogue, tiny):
+    """The top of a heaped load rides with the cup to the bowl: a parcel over the rim counts as the
+    ladle's within a 45 deg cone over the opening, not beyond it, nor beside the rim."""
+    kitchen = Kitchen(catalogue["rice"], 300, tiny.replace(render=False, stir_steps=2))
+    kitchen.reset(seed=0)
+    truth = KitchenTruth(kitchen)
+    origin, rotation = kitchen.tool_pose("ladle")
+    bottom, opening = ladle_cup_frame()
+    across = np.cross(opening, [1.0, 0.0, 0.0])
+    across /= np.linalg.norm(across)
+    rim = LADLE_CUP_DEPTH + ingredient_extent(kitchen.ingredient, kitchen.config) + 0.01  # past one parcel's allowance
+    places = {"in the cup": (0.5 * LADLE_CUP_DEPTH, 0.0), "heap's top": (rim, 0.0),
+              "heap's flank": (rim, LADLE_CUP_RADIUS - 0.02), "beside the rim": (rim, LADLE_CUP_RADIUS + 0.005),
+              "high above": (rim + LADLE_CUP_RADIUS + 0.01, 0.0)}
+    positions = kitchen.ingredient_positions()
+    for index, (height, side) in enumerate(places.values()):
+        positions[index] = origin + rotation @ (bottom + opening * height + across * side)
+    kitchen.set_ingredient_positions(positions)
+    where = truth.classify_ingredient()[:len(places)]
+    in_ladle = {name: bool(where[i] == LOCATIONS.index("ladle")) for i, name in enumerate(places)}
+    assert in_ladle == {"in the cup": True, "heap's top": True, "heap's flank": True, "beside the rim": False,
+                        "high above": False}

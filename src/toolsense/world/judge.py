@@ -13,7 +13,10 @@ which the robot never sees, by watching the motion part step by step:
   amount (more than ``min_transfer_ml`` ml, or at least ``min_transfer_blocks`` blocks). Every
   exit from the pot counts, so a second, successful scoop after an empty first one picks the
   ingredient up (the paper's stage is the picking up of the ingredient, not the first try);
-  ``picked_amount`` is the largest load that left the pot;
+  ``picked_amount`` is the largest load that left the pot, or what the bowl gained over the
+  motion part if that is more: grains that ride out on the cup's outside, beyond what the in-cup
+  count sees as the tool leaves the pot, drop into the bowl on the way, and only the tool can
+  have carried them there;
 - **pouring**: at the end the bowl holds at least that amount and no more than the spill
   tolerance lies outside pot and bowl.
 
@@ -107,10 +110,13 @@ class TrialMonitor:
         self.pot_exits = 0
         self.dropped_step: int | None = None  # first step of the first release of the grasped tool
         self.held: str | None = None  # the tool in the hand at the step last observed
+        self._bowl_before: float | None = None  # the bowl's amount when the motion part began
 
     def observe(self) -> None:
         self.step += 1
         world = self.truth
+        if self._bowl_before is None:
+            self._bowl_before = world.ground_truth().amount("bowl")
         held = self.held = world.held_tool()
         for tool in TOOLS:
             self._held_run[tool] = self._held_run[tool] + 1 if held == tool else 0
@@ -148,6 +154,8 @@ class TrialMonitor:
         bowl = truth.amount("bowl")
         spilled = truth.amount("spilled")
         picked = self.picked_amount if self.picked_amount is not None else 0.0
+        if self.picked_amount is not None:
+            picked = max(picked, bowl - (self._bowl_before or 0.0))
         blocks = world.ingredient.kind is Kind.BLOCK
         tolerance = self.settings.spill_tolerance_blocks if blocks else self.settings.spill_tolerance_ml
 

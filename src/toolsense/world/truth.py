@@ -45,6 +45,10 @@ class GroundTruth:
         }
 
 
+# Rise per run of the steepest heap the ladle is taken to carry over its rim: 45 deg, above the
+# angle of repose of the catalogue's grains (friction at most 0.9: atan 0.9 = 42 deg).
+HEAP_SLOPE = 1.0
+
 LOCATIONS = ("pot", "bowl", "ladle", "turner", "spatula", "spilled", "elsewhere")
 
 
@@ -118,7 +122,10 @@ class KitchenTruth:
         rel = local - bottom
         height = rel @ opening
         radial = np.linalg.norm(rel - np.outer(height, opening), axis=1)
-        return (height > -0.005) & (height < LADLE_CUP_DEPTH + extent) & (radial < LADLE_CUP_RADIUS + 0.01)
+        # A heaped load rises over the rim as a cone (its slope is the grains' angle of repose, below
+        # HEAP_SLOPE): its top rides with the cup and reaches the bowl, so it is the ladle's load too.
+        over_rim = np.maximum(height - (LADLE_CUP_DEPTH + extent), 0.0)
+        return (height > -0.005) & (radial < LADLE_CUP_RADIUS + 0.01 - over_rim / HEAP_SLOPE)
 
     def _on_turner_blade(self, positions: np.ndarray, extent: float) -> np.ndarray:
         origin, rot = self.kitchen.tool_pose("turner")
