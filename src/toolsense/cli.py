@@ -286,6 +286,9 @@ def train(
     start_from: Optional[Path] = typer.Option(
         None, help="a finished model on the same data to continue: its CAE is kept, its MTRNN and Cs(0) go on "
                    "training for --mtrnn-epochs more epochs"),
+    scaled_bound: Optional[float] = typer.Option(
+        None, help="the data's range of every non-image value maps to [-B, B] in the IO layer (default: the "
+                   "preset's, the paper's 0.9)"),
 ) -> None:
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
     from .experiments.datasets import load_sequences
@@ -303,7 +306,7 @@ def train(
                  else parse_names(mtrnn_input_noise_blocks)}
     config = dataclasses.replace(config, train=dataclasses.replace(
         config.train, **{name: value for name, value in overrides.items() if value is not None}))
-    motor = {"motor_source": motor_source, "motor_space": motor_space}
+    motor = {"motor_source": motor_source, "motor_space": motor_space, "scaled_bound": scaled_bound}
     config = dataclasses.replace(config, model=dataclasses.replace(
         config.model, **{name: value for name, value in motor.items() if value is not None}))
     if train_feedback_rate is not None:

@@ -88,6 +88,8 @@ def test_experiment_2_has_the_five_input_sets() -> None:
     (lambda: CAEConfig(keypoints=0), "cae.keypoints"),
     (lambda: CAEConfig(keypoint_sigma=0.0), "cae.keypoint_sigma"),
     (lambda: ModelConfig(motor_space="cartesian"), "model.motor_space"),
+    (lambda: ModelConfig(scaled_bound=0.95), "model.scaled_bound"),
+    (lambda: ModelConfig(scaled_bound=0.0), "model.scaled_bound"),
     (lambda: Modalities(image=False, force=False, tactile=False), "modalities"),
     (lambda: Modalities.parse("image,smell"), "modalities"),
     (lambda: preset("huge"), "preset"),
@@ -126,6 +128,7 @@ def test_a_file_written_before_the_later_fields_takes_their_defaults() -> None:
     assert train.mtrnn_final_learning_rate is None and train.mtrnn_motor_weight == 1.0
     assert train.mtrnn_focus_weight == 1.0 and train.mtrnn_input_noise == 0.0
     assert config.model.motor_space == "joints" and config.model.cae.encoder == "cae"
+    assert config.model.scaled_bound == 0.9
     assert config == preset("quick")
 
 

@@ -19,6 +19,18 @@ def test_training_bounds_map_to_plus_minus_0_9() -> None:
                                atol=1e-12)
 
 
+def test_a_smaller_scaled_bound_maps_the_data_inside_it_and_back() -> None:
+    """``ModelConfig.scaled_bound``: the data's range to [-0.6, 0.6]; the bounds stored are wider
+    than the data's, so the inverse needs nothing else; a constant dimension stays constant."""
+    data = np.array([[0.0, 10.0, 4.0], [2.0, 30.0, 4.0], [1.0, 20.0, 4.0]])
+    scaler = MinMaxScaler.fit(data, scaled_bound=0.6)
+    np.testing.assert_allclose(scaler.transform(data), [[-0.6, -0.6, 0.0], [0.6, 0.6, 0.0], [0.0, 0.0, 0.0]],
+                               atol=1e-12)
+    np.testing.assert_allclose(scaler.inverse(np.array([[0.9, -0.9, 0.3]])), [[2.5, 5.0, 4.0]])
+    rebuilt = MinMaxScaler.from_dict(scaler.to_dict(), 3, "bounds")
+    np.testing.assert_allclose(rebuilt.transform(data), scaler.transform(data))
+
+
 def test_constant_dimension_maps_to_zero_and_back_without_dividing_by_zero() -> None:
     data = np.array([[5.0, 1.0], [5.0, 3.0]])
     scaler = MinMaxScaler.fit(data)

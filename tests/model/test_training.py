@@ -231,6 +231,19 @@ def test_an_input_set_without_images_trains_no_cae(tmp_path, make_sequences) -> 
         loaded.encode_images(sequences[0].image)
 
 
+def test_a_model_with_a_smaller_scaled_bound_keeps_its_data_within_it(tmp_path, make_sequences) -> None:
+    config = preset("tiny", Modalities(image=False, force=True, tactile=True))
+    config = dataclasses.replace(config, model=dataclasses.replace(config.model, scaled_bound=0.6),
+                                 train=dataclasses.replace(config.train, mtrnn_epochs=5))
+    sequences = make_sequences(config.model.cae, per_family=2, length=20)
+    model = train_model(sequences, config, tmp_path)
+    scaled = np.concatenate([model.io_matrix(sequence) for sequence in sequences])
+    assert np.isclose(np.abs(scaled).max(), 0.6, atol=1e-6)
+    loaded = load_model(tmp_path)
+    assert loaded.config.model.scaled_bound == 0.6
+    np.testing.assert_array_equal(loaded.io_matrix(sequences[0]), model.io_matrix(sequences[0]))
+
+
 def test_malformed_sequences_are_refused(tmp_path, make_sequences) -> None:
     config = preset("tiny")
     good = make_sequences(config.model.cae, per_family=1, length=12)

@@ -263,8 +263,16 @@ class ModelConfig:
     # the arm's 6 values: "joints", the joint angles (as published), or "grip_pose", the grip
     # point's position (m) and rotation vector (rad) from the upright hand, joints then by IK
     motor_space: str = "joints"
+    # The training data's range of every motor, grip, force and tactile value maps to
+    # [-scaled_bound, scaled_bound] (the paper: 0.9). The IO layer's outputs saturate toward +-1, so a
+    # value the demonstrations hold at an end of its range (the elbow while the tool works on the
+    # pot's bottom) is reached only with a saturated unit, and the network falls short of it;
+    # a smaller bound leaves it steeper ground (docs/model.md).
+    scaled_bound: float = 0.9
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.scaled_bound, float) and 0.0 < self.scaled_bound <= 0.9):
+            _fail("model.scaled_bound", "must be a number in (0, 0.9]", self.scaled_bound)
         if self.motor_source not in MOTOR_SOURCES:
             _fail("model.motor_source", f"must be one of {', '.join(MOTOR_SOURCES)}", self.motor_source)
         if self.motor_space not in MOTOR_SPACES:
@@ -389,7 +397,7 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 
 
 # Fields added after models were first saved; their defaults reproduce the earlier behaviour.
-LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space",
+LATER_FIELDS = frozenset({"scaled_bound", "mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space",
                           "mtrnn_input_noise", "mtrnn_input_noise_blocks", "encoder", "keypoints",
                           "keypoint_temperature", "keypoint_sigma"})
 

@@ -1,7 +1,9 @@
 """Per-dimension min/max scaling of the non-image modalities to [-0.9, 0.9], and IO assembly.
 
 The MTRNN's tanh outputs live in (-1, 1); scaling every motor, grip, force and tactile dimension
-to [-0.9, 0.9] with bounds from the training data (SPEC section 1) leaves head-room at both ends.
+to [-0.9, 0.9] with bounds from the training data (SPEC section 1) leaves head-room at both ends
+(``ModelConfig.scaled_bound`` narrows the data's range further; the stored bounds are then wider
+than the data's, so a model is run exactly as it was trained).
 Image features come from the CAE's sigmoid in (0, 1) and enter unscaled. The bounds are saved
 with the model, so live data at run time is scaled exactly as the training data was.
 """
@@ -42,10 +44,15 @@ class MinMaxScaler:
             raise ValueError("scaler bounds: upper must be >= lower in every dimension")
 
     @classmethod
-    def fit(cls, data: np.ndarray) -> MinMaxScaler:
-        """Bounds over all rows of ``data`` (..., D)."""
+    def fit(cls, data: np.ndarray, scaled_bound: float = SCALED_HIGH) -> MinMaxScaler:
+        """Bounds over all rows of ``data`` (..., D), widened about their middle so that the data's
+        range maps to [-scaled_bound, scaled_bound]."""
         flat = np.asarray(data, dtype=np.float64).reshape(-1, np.shape(data)[-1])
-        return cls(lower=flat.min(axis=0), upper=flat.max(axis=0))
+        lower, upper = flat.min(axis=0), flat.max(axis=0)
+        if scaled_bound != SCALED_HIGH:
+            middle, half = 0.5 * (upper + lower), 0.5 * (upper - lower) * SCALED_HIGH / scaled_bound
+            lower, upper = middle - half, middle + half
+        return cls(lower=lower, upper=upper)
 
     @property
     def size(self) -> int:
@@ -95,11 +102,12 @@ class IONormalizer:
     scalers: Mapping[str, MinMaxScaler]
 
     @classmethod
-    def fit(cls, layout: Sequence[IOBlock],
-            blocks: Sequence[Mapping[str, np.ndarray]]) -> IONormalizer:
-        """Bounds per block over every sequence in ``blocks`` (one name -> (T, D) map each)."""
+    def fit(cls, layout: Sequence[IOBlock], blocks: Sequence[Mapping[str, np.ndarray]],
+            scaled_bound: float = SCALED_HIGH) -> IONormalizer:
+        """Bounds per block over every sequence in ``blocks`` (one name -> (T, D) map each), the
+        data's range mapped to [-scaled_bound, scaled_bound]."""
         scalers = {block.name: MinMaxScaler.fit(np.concatenate(
-            [np.asarray(sequence[block.name]) for sequence in blocks], axis=0))
+            [np.asarray(sequence[block.name]) for sequence in blocks], axis=0), scaled_bound)
             for block in layout if block.name != "image"}
         return cls(scalers=scalers)
 

@@ -101,7 +101,7 @@ def train_model(sequences: Sequence[SequenceArrays], config: RunConfig, out_dir:
                                         fingerprint, report)
         features = _encode_sequences(cae, sequences, report)
 
-    normalizer = IONormalizer.fit(config.model.io_layout, [s.blocks() for s in sequences])
+    normalizer = IONormalizer.fit(config.model.io_layout, [s.blocks() for s in sequences], config.model.scaled_bound)
     targets = torch.as_tensor(np.stack([io_matrix(config.model, normalizer, sequence, feats)
                                         for sequence, feats in zip(sequences, features)]),
                               device=device)
