@@ -54,6 +54,8 @@ def main() -> None:
     space = model.config.model.motor_space
     table = model.initial_slow_states()
     medians, grips, joint_errors, heights = [], [], [], []
+    motor_block = next(block for block in model.config.model.io_layout if block.name == "motor")
+    scaled_in_pot: list[tuple[np.ndarray, np.ndarray]] = []  # (target, prediction) of the 6 arm values
     by_pair: dict[tuple[str, float], list[tuple[float, float]]] = {}
     print(f"feedback rate {rate}; grip-point error over the motion part (mm), joint-angle error (rad), "
           "grip-strength error (N)")
@@ -80,6 +82,8 @@ def main() -> None:
             offsets = np.array([held_tool_point(poses_ours[k - 1], tools[index])
                                 - held_tool_point(poses_recorded[k], tools[index]) for k in steps])
             heights.append(1000 * offsets[:, 2].mean())
+            arm = slice(motor_block.start, motor_block.start + 6)
+            scaled_in_pot.append((io[steps, arm], predicted[steps - 1, arm].cpu().numpy()))
             by_pair.setdefault((sequence.ingredient, sequence.amount), []).append(
                 (1000 * np.median(np.linalg.norm(offsets, axis=1)), heights[-1]))
             in_pot = (f"  in pot ({len(steps)} steps): median {1000 * np.median(np.linalg.norm(offsets, axis=1)):5.1f}"
@@ -90,6 +94,20 @@ def main() -> None:
         distances, pair_heights = zip(*values)
         print(f"{ingredient:>14} {amount:g}: tool in the pot, median distance {np.mean(distances):5.1f} mm, "
               f"height {np.mean(pair_heights):+5.1f} mm (mean of {len(values)})")
+    if scaled_in_pot:
+        # Where the demonstration holds an arm value near an end of the IO layer's range, the
+        # network's output must saturate to reach it: how far short (toward the middle) it falls.
+        bound = model.config.model.scaled_bound
+        target, prediction = (np.concatenate(part) for part in zip(*scaled_in_pot))
+        print(f"in the pot, scaled arm values (range +-{bound:g}): mean shortfall toward the middle where the "
+              f"demonstration is within 0.1 of an end, against the mean error where it is within +-0.5")
+        for joint in range(6):
+            t, e = target[:, joint], prediction[:, joint] - target[:, joint]
+            near_end, middle = np.abs(t) > bound - 0.1, np.abs(t) < 0.5
+            end_text = (f"{-np.mean(e[near_end] * np.sign(t[near_end])):+.3f} over {near_end.sum()} steps"
+                        if near_end.any() else "never there")
+            middle_text = f"{np.mean(e[middle]):+.3f} over {middle.sum()}" if middle.any() else "-"
+            print(f"  arm value {joint}: near an end {end_text}; middle {middle_text}")
     print(f"all {len(sequences)}: median of medians {1000 * np.median(medians):.1f} mm, "
           + (f"mean joint error {np.mean(joint_errors):.4f} rad, " if joint_errors else "")
           + f"mean grip error {np.mean(grips):.1f} N"
