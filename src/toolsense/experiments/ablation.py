@@ -54,7 +54,8 @@ def ablation(data: Path, out: Path, specs: list[TrialSpec], *, recipe: RunConfig
     """Train and study every input set; returns input set -> its study folder.
 
     Each set trains with ``recipe``, its modalities replaced. ``trained`` maps input sets to models
-    already trained on ``data`` with that recipe (the main model of a study: image+force+tactile), which are studied instead of retrained;
+    already trained on ``data`` with that recipe (the main model of a study: image+force+tactile),
+    which are studied instead of retrained;
     ``studies`` maps input sets to study folders to use instead of ``<set>/eval`` (the main study's,
     whose ``fast`` trials on ``specs`` are then not run again).
     """

@@ -397,8 +397,8 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 
 
 # Fields added after models were first saved; their defaults reproduce the earlier behaviour.
-LATER_FIELDS = frozenset({"scaled_bound", "mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space",
-                          "mtrnn_input_noise", "mtrnn_input_noise_blocks", "encoder", "keypoints",
+LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space",
+                          "scaled_bound", "mtrnn_input_noise", "mtrnn_input_noise_blocks", "encoder", "keypoints",
                           "keypoint_temperature", "keypoint_sigma"})
 
 
