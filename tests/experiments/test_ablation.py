@@ -31,6 +31,7 @@ def test_ablation_trains_and_studies_each_input_set(tmp_path):
     report = (out / "report.md").read_text()
     assert "## Modality ablation" in report and "| force+tactile |" in report and "| image+force+tactile |" in report
     assert "more than double every other" in report
+    assert "(ablation_stages.png)" in report and (out / "ablation_stages.png").stat().st_size > 0
     bad = CliRunner().invoke(app, [*command[:-4], "--sets", "smell", "--workers", "1"])
     assert bad.exit_code == 2 and "smell" in bad.output
 

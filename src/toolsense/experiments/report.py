@@ -266,6 +266,10 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines += ["", "![stage success](stages.png)"]
     if ablated:
         lines += ["", "## Modality ablation (trained ingredients, active perception)", ""] + _ablation_table(ablated)
+        # the paper's Fig. 10: each input set's success at each stage
+        stage_figure({name.replace(",", "+"): {"conditions": {"fast": summary["conditions"]["fast"]}}
+                      for name, summary in ablated.items()}, run_dir / "ablation_stages.png")
+        lines += ["", "![stage success per input set](ablation_stages.png)"]
     if showcase_dir is not None:
         lines += _showcase_section(showcase_dir, run_dir, studies)
     latent = _read(latent_dir / "latent.json") if latent_dir is not None else None
