@@ -6,12 +6,23 @@ earlier complete file is only replaced by a complete new one.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+
+
+def read_json(path: str | Path) -> Any:
+    """The JSON in ``path``, or None if it is absent or unreadable (a reader of what may not have
+    been written yet, or was written by an older version, decides what None means)."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def finished_files(folder: str | Path, pattern: str) -> list[Path]:

@@ -616,7 +616,7 @@ def experiment_ablation(
         config = model_preset(preset)
         described = f"model preset `{preset}`"
     else:
-        config, own_set = recipe_of(recipe, data)
+        config, own_set = recipe_of(recipe)
         trained[own_set] = recipe
         described = f"the recipe of `{recipe}` (its input set is that model)"
     _output_folder(out)

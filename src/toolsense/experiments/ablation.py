@@ -29,20 +29,10 @@ def set_folder(name: str) -> str:
     return name.replace(",", "+")
 
 
-def recipe_of(model_dir: Path, data: Path) -> tuple[RunConfig, str]:
-    """(configuration, input set) of a finished model trained on ``data``: the ablation's recipe.
-
-    A model trained on other demonstrations is refused, since its set would then differ from the
-    others in more than its inputs.
-    """
-    model = load_model(model_dir, device="cpu")
-    config = model.config
-    cae = config.model.cae
-    sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
-                               config.model.motor_space)
-    if data_fingerprint(sequences) != model.data_fingerprint:
-        raise TrainingStateError(f"{Path(model_dir) / MODEL_JSON}: field 'training_data.fingerprint': "
-                                 f"it was trained on other data than {data}")
+def recipe_of(model_dir: Path) -> tuple[RunConfig, str]:
+    """(configuration, input set) of a finished model: the ablation's recipe (``ablation`` checks
+    that the model was trained on its data)."""
+    config = load_model(model_dir, device="cpu").config
     return config, ",".join(config.model.modalities.names)
 
 
@@ -55,23 +45,27 @@ def ablation(data: Path, out: Path, specs: list[TrialSpec], *, recipe: RunConfig
 
     Each set trains with ``recipe``, its modalities replaced. ``trained`` maps input sets to models
     already trained on ``data`` with that recipe (the main model of a study: image+force+tactile),
-    which are studied instead of retrained;
+    which are studied instead of retrained; one trained on other demonstrations is refused before
+    anything trains, since its set would then differ from the others in more than its inputs.
     ``studies`` maps input sets to study folders to use instead of ``<set>/eval`` (the main study's,
     whose ``fast`` trials on ``specs`` are then not run again).
     """
+    cae = recipe.model.cae
+    sequences = load_sequences(data, cae.image_height, cae.image_width, recipe.model.motor_source,
+                               recipe.model.motor_space)
+    given = {name: Path(folder) for name, folder in (trained or {}).items() if name in input_sets}
+    fingerprint = data_fingerprint(sequences)
+    for folder in given.values():
+        if load_model(folder, device="cpu").data_fingerprint != fingerprint:
+            raise TrainingStateError(f"{folder / MODEL_JSON}: field 'training_data.fingerprint': "
+                                     f"it was trained on other data than {data}")
     found: dict[str, Path] = {}
-    sequences = None
     for name in input_sets:
         folder = out / set_folder(name)
-        model_dir = (trained or {}).get(name)
+        model_dir = given.get(name)
         if model_dir is None:
             model_dir = folder / "model"
-            config = recipe.with_modalities(Modalities.parse(name))
-            if sequences is None:
-                cae = config.model.cae
-                sequences = load_sequences(data, cae.image_height, cae.image_width, config.model.motor_source,
-                                           config.model.motor_space)
-            train_model(sequences, config, model_dir)
+            train_model(sequences, recipe.with_modalities(Modalities.parse(name)), model_dir)
         study = (studies or {}).get(name, folder / "eval")
         evaluate(model_dir, study, specs, ("fast",), workers=workers, settings=settings)
         progress(f"{name}: trained and studied")

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
-from ..atomic import atomic_path
+from ..atomic import atomic_path, read_json
 from ..world import Catalogue, default_catalogue, world_preset
 from ..world.judge import STAGES
 from .pool import Backend, run_groups
@@ -73,17 +73,9 @@ def record_path(out: Path, condition: str, spec: TrialSpec) -> Path:
     return out / condition / f"{spec.stem}.json"
 
 
-def _read_json(path: Path) -> Any:
-    """The JSON in ``path``, or None if absent or unreadable."""
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def _read_record(path: Path) -> dict[str, Any] | None:
     """A finished trial's record, or None if absent or unreadable (then it is run again)."""
-    record = _read_json(path)
+    record = read_json(path)
     return record if isinstance(record, dict) and "status" in record else None
 
 
@@ -213,7 +205,7 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
 
 
 def _earlier_model_facts(path: Path) -> dict[str, Any] | None:
-    earlier = _read_json(path)
+    earlier = read_json(path)
     facts = earlier.get("model") if isinstance(earlier, dict) else None
     return facts if isinstance(facts, dict) else None
 

@@ -7,11 +7,10 @@ Every number in the report comes from those files, so the report can be rebuilt 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
-from ..atomic import atomic_path
+from ..atomic import atomic_path, read_json
 from ..world.judge import STAGES
 
 CONDITION_NAMES = {
@@ -29,13 +28,6 @@ PAPER = {
     "trained full success (image+force+tactile)": "71.7 % (43 of 60)",
     "PCA": "PC2 (32.07 %) separates the tool; PC3 (8.57 %) orders grip strength and tilt",
 }
-
-
-def _read(path: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
 
 
 def _stage_cells(result: dict[str, Any]) -> list[str]:
@@ -193,7 +185,7 @@ def _trial_figures(stems: list[str], studies: dict[str, Path], run_dir: Path) ->
 def _showcase_section(showcase_dir: Path, run_dir: Path, studies: dict[str, Path] | None = None) -> list[str]:
     """The trials looked at closely: Fig. 7 (latent search), Fig. 8 (generated motion), videos, and
     the studies' trial pictures where they were drawn."""
-    index = _read(showcase_dir / "showcase.json")
+    index = read_json(showcase_dir / "showcase.json")
     if index is None:
         return []
     folder = _relative(showcase_dir, run_dir)
@@ -243,8 +235,9 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
     """``report.md`` in ``run_dir`` from the studies' summaries (name -> folder), the latent analysis,
     the modality ablation's studies (input set -> folder) and the trials looked at closely;
     ``side_by_side`` adds a table of the studies' headline figures next to each other."""
-    summaries = {name: s for name, folder in studies.items() if (s := _read(folder / "summary.json")) is not None}
-    ablated = {name: s for name, folder in (ablation or {}).items() if (s := _read(folder / "summary.json")) is not None}
+    summaries = {name: s for name, folder in studies.items() if (s := read_json(folder / "summary.json")) is not None}
+    ablated = {name: s for name, folder in (ablation or {}).items()
+               if (s := read_json(folder / "summary.json")) is not None}
     lines = ["# toolsense report", ""] + (header or [])
     if side_by_side and len(summaries) > 1:
         lines += _side_by_side(summaries)
@@ -272,7 +265,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
         lines += ["", "![stage success per input set](ablation_stages.png)"]
     if showcase_dir is not None:
         lines += _showcase_section(showcase_dir, run_dir, studies)
-    latent = _read(latent_dir / "latent.json") if latent_dir is not None else None
+    latent = read_json(latent_dir / "latent.json") if latent_dir is not None else None
     if latent is not None:
         rates = ", ".join(f"PC{i + 1} {100 * v:.1f} %" for i, v in enumerate(latent["contribution"]))
         seps = ", ".join(f"PC{i + 1} {v:.2f}" for i, v in enumerate(latent["tool_separability"]))
