@@ -213,6 +213,11 @@ def collect(
                                       "demonstrator corrects what it sees of it (its command is the one recorded)"),
     recovery_gain: float = typer.Option(0.5, min=0.0, max=1.0, help="with --joint-error: the fraction of the arm's "
                                         "deviation from its plan the demonstrator corrects each step"),
+    policy: Optional[str] = typer.Option(None, help="model folder (or builtin:NAME) of a policy that co-drives each "
+                                         "motion (DAgger): the demonstrator's plan is the recorded target, the "
+                                         "policy-plan mixture is sent"),
+    policy_share: float = typer.Option(0.5, min=0.01, max=1.0, help="with --policy: the share of the policy's "
+                                       "command in what is sent (1: the policy alone drives)"),
     backend: str = BACKEND_OPTION,
     address: Optional[str] = ADDRESS_OPTION,
 ) -> None:
@@ -236,6 +241,13 @@ def collect(
 
         settings = dataclasses.replace(settings, joint_error=joint_error,
                                        tracking=TrackingSettings(proportional=recovery_gain))
+    if policy is not None:
+        if joint_error > 0:
+            _fail("--policy and --joint-error are two variants of the collection; choose one")
+        from .model import load_model
+
+        load_model(policy)  # refuse a bad model folder here, not in every worker
+        settings = dataclasses.replace(settings, policy=policy, policy_share=policy_share)
     file = _ingredient_file(ingredients_file)
     pool = _backend(backend, address)
     total = len(plan_specs(settings, file))
@@ -289,6 +301,8 @@ def train(
     scaled_bound: Optional[float] = typer.Option(
         None, help="the data's range of every non-image value maps to [-B, B] in the IO layer (default: the "
                    "preset's, the paper's 0.9)"),
+    seed: int = typer.Option(0, min=0, help="training seed: initial weights, batches, input noise (another seed "
+                                            "trains another model of the same recipe)"),
 ) -> None:
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
     from .experiments.datasets import load_sequences
@@ -303,7 +317,7 @@ def train(
                  "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
                  "mtrnn_focus_weight": mtrnn_focus_weight, "mtrnn_input_noise": mtrnn_input_noise,
                  "mtrnn_input_noise_blocks": None if mtrnn_input_noise_blocks is None
-                 else parse_names(mtrnn_input_noise_blocks)}
+                 else parse_names(mtrnn_input_noise_blocks), "seed": seed}
     config = dataclasses.replace(config, train=dataclasses.replace(
         config.train, **{name: value for name, value in overrides.items() if value is not None}))
     motor = {"motor_source": motor_source, "motor_space": motor_space, "scaled_bound": scaled_bound}

@@ -40,10 +40,10 @@ def test_train_on_recorded_episodes_then_resume(tmp_path):
     wrong = runner.invoke(app, args[:-2] + ["--preset", "tiny", "--modalities", "smell"])
     assert wrong.exit_code == 2 and "smell" in wrong.output
     short = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "short"), "--preset", "tiny",
-                                "--mtrnn-epochs", "7"])
+                                "--mtrnn-epochs", "7", "--seed", "3"])
     assert short.exit_code == 0, short.output
     document = json.loads((tmp_path / "short" / "model.json").read_text())
-    assert document["config"]["train"]["mtrnn_epochs"] == 7
+    assert document["config"]["train"]["mtrnn_epochs"] == 7 and document["config"]["train"]["seed"] == 3
     assert len([line for line in (tmp_path / "short" / "training_curves.csv").read_text().splitlines()
                 if line.startswith("mtrnn,")]) == 7
     continued = runner.invoke(app, ["train", "--data", str(data), "--out", str(tmp_path / "continued"), "--preset",

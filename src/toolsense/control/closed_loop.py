@@ -183,18 +183,28 @@ class ClosedLoop:
         """One trial: the five steps of this module's docstring."""
         self.check_world(kitchen.config)
         stirring, stirring_commands = self._stir(kitchen, seed)
-        observed = self.io_rows(stirring, stirring_commands)
-        search = search_latent(self.model, observed, self.settings.search,
-                               rng=baseline_generator(kitchen.ingredient.name, kitchen.amount, seed))
+        observed, search = self.perceive(kitchen, seed, stirring, stirring_commands)
         kitchen.remove_spatula()  # the gap
         motion = self._generate_motion(kitchen, search.slow_state, observed, keep_arrays)
         return self._record(kitchen, seed, search, observed, stirring, motion)
 
+    def prepare(self, kitchen: Kitchen) -> None:
+        """Before a trial's stirring: the gripper latch open, the arm of this kitchen's layout."""
+        self._closed = False
+        self.use_layout(kitchen.layout)
+
+    def perceive(self, kitchen: Kitchen, seed: int, stirring: list[Observation],
+                 commands: list[np.ndarray]) -> tuple[np.ndarray, SearchResult]:
+        """Step 2: the stirring's IO rows and the Cs(0) that explains them (Eq. 8)."""
+        observed = self.io_rows(stirring, commands)
+        search = search_latent(self.model, observed, self.settings.search,
+                               rng=baseline_generator(kitchen.ingredient.name, kitchen.amount, seed))
+        return observed, search
+
     def _stir(self, kitchen: Kitchen, seed: int) -> tuple[list[Observation], list[np.ndarray]]:
         """Step 1: reset, stir, and keep what the robot sensed and the commands in force."""
         kitchen.reset(seed)
-        self._closed = False
-        self.use_layout(kitchen.layout)
+        self.prepare(kitchen)
         commands: list[np.ndarray] = []
         stirring = kitchen.stir(on_step=lambda _: commands.append(kitchen.command))
         return stirring, commands
@@ -218,12 +228,11 @@ class ClosedLoop:
     def _generate_motion(self, kitchen: Kitchen, slow_state: np.ndarray, observed: np.ndarray,
                          keep_arrays: bool) -> _Motion:
         """Step 4, judged as it goes (step 5's monitor watches every step)."""
-        mtrnn, device = self.model.mtrnn, self.model.device
-        internal, prediction = self._enter_motion(slow_state, observed, kitchen.config.stir_steps)
+        generator = MotionGenerator(self, slow_state, observed, kitchen.config.stir_steps)
         motion = _Motion(TrialMonitor(KitchenTruth(kitchen), self.settings.judge), kept=keep_arrays)
         for _ in range(kitchen.config.motion_steps):
             tick = time.perf_counter()
-            action = self.action_from(prediction, kitchen.command[:6])
+            action = generator.command(kitchen.command[:6])
             motion.seconds += time.perf_counter() - tick
             observation = kitchen.step(action)
             motion.monitor.observe()
@@ -232,10 +241,7 @@ class ClosedLoop:
             if held is not None and kitchen.layout.inside_pot(kitchen.tool_working_point(held), above_rim=0.0)[0]:
                 motion.working_tilts.append(math.degrees(kitchen.tool_tilt(held)))
             tick = time.perf_counter()
-            with torch.no_grad():
-                live = torch.as_tensor(self.io_rows([observation], [kitchen.command]), dtype=torch.float32, device=device)
-                internal = mtrnn.step(internal, mix_feedback(prediction, live, self.generation_rate))
-                prediction = mtrnn.prediction(internal)
+            generator.observe(observation, kitchen.command)
             motion.seconds += time.perf_counter() - tick
             if motion.kept:
                 motion.keep(observation, kitchen.command, motion.monitor.truth.ground_truth().amount("bowl"))
@@ -271,6 +277,34 @@ class ClosedLoop:
             work_tilt_deg=round(float(np.median(motion.working_tilts)), 2) if motion.working_tilts else None,
             arrays=arrays,
         )
+
+
+class MotionGenerator:
+    """The network generating the motion part one step at a time (step 4 of the module's docstring).
+
+    ``command`` gives the robot command from the network's current prediction; ``observe`` takes
+    what the step sensed and the command in force, mixes it with the prediction at the
+    generation feedback rate (Eq. 4) and steps the MTRNN once. The closed loop alternates the
+    two; a collection of the states a policy visits (`toolsense.control.policy_states`) does too.
+    """
+
+    def __init__(self, loop: ClosedLoop, slow_state: np.ndarray, observed: np.ndarray, stir_steps: int) -> None:
+        self.loop = loop
+        self.internal, self.prediction = loop._enter_motion(slow_state, observed, stir_steps)
+
+    def command(self, previous_arm: np.ndarray) -> np.ndarray:
+        """The next robot command (8,); ``previous_arm``: the arm joint targets in force."""
+        return self.loop.action_from(self.prediction, previous_arm)
+
+    def observe(self, observation: Observation, command: np.ndarray) -> None:
+        """The step's observation and the command it was taken under (the kitchen's, as sent)."""
+        loop = self.loop
+        mtrnn = loop.model.mtrnn
+        with torch.no_grad():
+            live = torch.as_tensor(loop.io_rows([observation], [command]), dtype=torch.float32,
+                                   device=loop.model.device)
+            self.internal = mtrnn.step(self.internal, mix_feedback(self.prediction, live, loop.generation_rate))
+            self.prediction = mtrnn.prediction(self.internal)
 
 
 def baseline_generator(ingredient: str, amount: float, seed: int) -> np.random.Generator:

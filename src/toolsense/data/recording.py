@@ -7,6 +7,11 @@ teleoperation replay or policy can be another. Instead of the actions it may ret
 ``MotionExecution``, which gives each step's command from the kitchen as it is then: what the
 demonstrator means to do (recorded as the episode's command) and what is sent (recorded as
 ``executed`` where the two differ: a demonstration perturbed on purpose, and its recovery).
+
+A planner that needs what the robot sensed while stirring (a learned policy searching its latent
+state) may have a ``watch_stirring(observation, command)`` method, and an execution that needs
+each motion step's observation an ``observe(observation, command)`` method; ``record_episode``
+calls them with every observation and the command in force when it was taken.
 """
 
 from __future__ import annotations
@@ -34,6 +39,12 @@ class MotionExecution(Protocol):
         ...
 
 
+def _hook(owner: object, name: str) -> Callable[[Any, np.ndarray], None]:
+    """``owner``'s optional observation hook (see the module's docstring), or one that does nothing."""
+    hook = getattr(owner, name, None)
+    return hook if callable(hook) else (lambda observation, command: None)
+
+
 MotionPlanner = Callable[[Kitchen], tuple["np.ndarray | MotionExecution", dict[str, Any]]]
 
 
@@ -55,7 +66,13 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
         commands.append(kitchen.command if demonstrated is None else kitchen.clip_action(demonstrated))
         qpos.append(kitchen.data.qpos.astype(np.float32))
 
-    kitchen.stir(on_step=keep)
+    watch_stirring = _hook(planner, "watch_stirring")
+
+    def keep_stirring(observation) -> None:
+        keep(observation)
+        watch_stirring(observation, kitchen.command)
+
+    kitchen.stir(on_step=keep_stirring)
     kitchen.remove_spatula()
     state_motion = kitchen.full_state()
     command_motion = kitchen.command
@@ -68,11 +85,14 @@ def record_episode(kitchen: Kitchen, seed: int, planner: MotionPlanner, *, repet
     if len(motion) != config.motion_steps:
         raise ValueError(f"motion planner returned {len(motion)} steps, expected {config.motion_steps}")
     monitor = TrialMonitor(KitchenTruth(kitchen), judge)
+    observe = _hook(motion, "observe")
     for step in range(config.motion_steps):
         demonstrated, sent = motion(step)
+        observation = kitchen.step(sent)
         # a command sent as demonstrated is recorded as the kitchen took it (speed-limited)
-        keep(kitchen.step(sent), None if np.array_equal(demonstrated, sent) else demonstrated)
+        keep(observation, None if np.array_equal(demonstrated, sent) else demonstrated)
         monitor.observe()
+        observe(observation, kitchen.command)
     record = monitor.verdict()
     meta = trial_meta(kitchen, seed=seed, repetition=repetition, preset=preset, demonstrator=choices,
                       stages=record.to_dict())

@@ -40,10 +40,20 @@ class CollectSettings:
     # joint error of this size (rad; 0: none), and it corrects what it sees of it with ``tracking``.
     joint_error: float = 0.0
     tracking: TrackingSettings = BLIND
+    # Demonstrations in the states a learned policy visits (DAgger; `toolsense.control.policy_states`):
+    # the model folder of the policy that co-drives ("": none) and the share of its command in
+    # what is sent.
+    policy: str = ""
+    policy_share: float = 0.5
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.joint_error) and 0.0 <= self.joint_error <= 0.1):
             raise ValueError(f"joint_error: must be within [0, 0.1] rad, got {self.joint_error!r}")
+        if not (np.isfinite(self.policy_share) and 0.0 < self.policy_share <= 1.0):
+            raise ValueError(f"policy_share: must be within (0, 1], got {self.policy_share!r}")
+        if self.policy and (self.joint_error > 0 or self.tracking.active):
+            raise ValueError("policy: the states a policy visits and a perturbed demonstrator are two variants "
+                             "of the collection; choose one")
 
 COLLECT_PRESETS = {
     "tiny": CollectSettings(world_preset="tiny", repetitions=1, ingredients=("rice", "bread"), amounts=()),
@@ -96,6 +106,32 @@ def default_planner_factory(kitchen: Kitchen, rng: np.random.Generator, joint_er
 
 
 PlannerFactory = Callable[[Kitchen, np.random.Generator], MotionPlanner]
+
+
+class PolicyStatesFactory:
+    """Makes each trial's `PolicyStatesPlanner`; the policy is loaded once per worker group (the
+    factory travels to the worker unloaded)."""
+
+    def __init__(self, model: str, policy_share: float) -> None:
+        self.model = model
+        self.policy_share = policy_share
+        self._loop: Any = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"model": self.model, "policy_share": self.policy_share, "_loop": None}
+
+    def __call__(self, kitchen: Kitchen, rng: np.random.Generator) -> MotionPlanner:
+        import torch
+
+        from ..control.closed_loop import ClosedLoop
+        from ..control.policy_states import PolicyStatesPlanner
+        from ..model import load_model
+
+        if self._loop is None:
+            torch.set_num_threads(1)  # as a study's workers run the policy
+            self._loop = ClosedLoop(load_model(self.model))
+        # seed 0 for the search's own draws: only its random modes use them, and the studies' fast search does not
+        return PolicyStatesPlanner(self._loop, rng, 0, self.policy_share, self.model)
 
 
 def _collect_group(specs: list[EpisodeSpec], settings: CollectSettings, out: str, ingredients_file: str | None,
@@ -166,12 +202,14 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
     ``planner_factory`` (default: the scripted demonstrator, perturbed as ``settings`` say) makes
     each trial's ``MotionPlanner`` from the kitchen and the trial's generator.
     """
-    if planner_factory is None:
+    if planner_factory is None and settings.policy:
+        planner_factory = PolicyStatesFactory(settings.policy, settings.policy_share)
+    elif planner_factory is None:
         planner_factory = functools.partial(default_planner_factory, joint_error=settings.joint_error,
                                             tracking=settings.tracking)
-    elif settings.joint_error > 0 or settings.tracking.active:
-        raise ValueError("joint_error and tracking perturb the scripted demonstrator; a planner factory of "
-                         "one's own perturbs its own motions")
+    elif settings.joint_error > 0 or settings.tracking.active or settings.policy:
+        raise ValueError("joint_error, tracking and policy make the collection's own planners; a planner factory "
+                         "of one's own perturbs its own motions")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _check_resumable(out, settings)
@@ -202,7 +240,7 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
 
 # What makes an episode the one a folder means: a resumed or extended collection must match them
 # (repetitions, attempts, ingredients and amounts may grow; the worlds and the perturbation may not).
-_RESUME_FIELDS = ("world_preset", "base_seed", "joint_error", "tracking")
+_RESUME_FIELDS = ("world_preset", "base_seed", "joint_error", "tracking", "policy", "policy_share")
 
 
 def _check_resumable(out: Path, settings: CollectSettings) -> None:
