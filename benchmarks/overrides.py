@@ -29,10 +29,7 @@ def layout_from(text: str) -> KitchenLayout:
 
 def slide_settings(text: str) -> SlideSettings:
     """``SlideSettings`` with the JSON's fields replaced (e.g. ``{"yaw_range_deg": [-45, 45]}``)."""
-    fields = json.loads(text)
-    if "yaw_range_deg" in fields:
-        fields["yaw_range_deg"] = tuple(fields["yaw_range_deg"])
-    return SlideSettings(**fields)
+    return SlideSettings.from_fields(json.loads(text))
 
 
 def world_from(preset: str, text: str) -> WorldConfig:

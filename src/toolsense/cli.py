@@ -218,6 +218,8 @@ def collect(
                                          "policy-plan mixture is sent"),
     policy_share: float = typer.Option(0.5, min=0.01, max=1.0, help="with --policy: the share of the policy's "
                                        "command in what is sent (1: the policy alone drives)"),
+    slide: Optional[str] = typer.Option(None, help="the turner's slide under a block as JSON, e.g. "
+                                        "'{\"yaw_range_deg\": [-30, 30]}' (control/scripted.py: SlideSettings)"),
     backend: str = BACKEND_OPTION,
     address: Optional[str] = ADDRESS_OPTION,
 ) -> None:
@@ -241,6 +243,13 @@ def collect(
 
         settings = dataclasses.replace(settings, joint_error=joint_error,
                                        tracking=TrackingSettings(proportional=recovery_gain))
+    if slide is not None:
+        from .control.scripted import SlideSettings
+
+        try:
+            settings = dataclasses.replace(settings, slide=SlideSettings.from_fields(json.loads(slide)))
+        except (ValueError, TypeError) as error:
+            _fail(f"--slide: {error}")
     if policy is not None:
         if joint_error > 0:
             _fail("--policy and --joint-error are two variants of the collection; choose one")

@@ -113,3 +113,9 @@ def test_a_folder_collected_with_another_perturbation_is_not_resumed_into(tmp_pa
     with pytest.raises(DatasetError, match=r"field 'settings\.base_seed'"):
         _check_resumable(tmp_path, dataclasses.replace(SETTINGS, base_seed=7))
     _check_resumable(tmp_path, dataclasses.replace(SETTINGS, repetitions=3, max_attempts=9))  # more of the same
+    from toolsense.control.scripted import SlideSettings
+
+    with pytest.raises(DatasetError, match=r"field 'settings\.slide'"):
+        _check_resumable(tmp_path, dataclasses.replace(SETTINGS, slide=SlideSettings.from_fields({"yaw_range_deg": [-30, 30]})))
+    with pytest.raises(DatasetError, match=r"field 'settings\.policy'"):
+        _check_resumable(tmp_path, dataclasses.replace(SETTINGS, policy="runs/model"))

@@ -404,14 +404,16 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
 
 
 def demonstrator_planner(rng: np.random.Generator, variant: str = "correct", joint_error: float = 0.0,
-                         tracking: TrackingSettings = BLIND) -> Callable[[Kitchen], tuple[Any, dict]]:
+                         tracking: TrackingSettings = BLIND,
+                         slide: SlideSettings = SlideSettings()) -> Callable[[Kitchen], tuple[Any, dict]]:
     """A ``MotionPlanner`` for ``toolsense.data.recording``: kitchen -> (motion, choices dict).
 
+    ``slide``: how the turner slides under a block (`SlideSettings`).
     ``joint_error`` > 0 (rad) perturbs every command sent by a smooth error of that size, seeded
     from ``rng``, and ``tracking`` is how the demonstrator answers it: a recovery demonstration
     (the recorded command is the demonstrator's, the perturbed one is recorded as executed).
     """
-    demonstrator = Demonstrator(rng, variant)
+    demonstrator = Demonstrator(rng, variant, slide=slide)
 
     def planner(kitchen: Kitchen) -> tuple[Any, dict]:
         actions, choices = demonstrator.plan(kitchen)

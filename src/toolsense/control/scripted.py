@@ -207,6 +207,17 @@ class SlideSettings:
     turn_back_seconds: float = 1.0
     turn_back_seconds_per_rad: float = 0.0
 
+    @classmethod
+    def from_fields(cls, fields: dict) -> "SlideSettings":
+        """Settings from plain values (JSON: ``yaw_range_deg`` a list); unknown fields refused."""
+        fields = dict(fields)
+        if "yaw_range_deg" in fields:
+            fields["yaw_range_deg"] = tuple(float(v) for v in fields["yaw_range_deg"])
+        unknown = set(fields) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"slide settings: unknown field(s) {', '.join(sorted(unknown))}")
+        return cls(**fields)
+
     def yaws(self) -> np.ndarray:
         """The candidate directions (rad)."""
         low, high = self.yaw_range_deg

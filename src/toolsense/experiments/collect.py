@@ -19,6 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..atomic import atomic_path, finished_files
+from ..control.scripted import SlideSettings
 from ..control.tracking import BLIND, TrackingSettings
 from ..data.episodes import DatasetError, episode_name, read_episode, write_episode
 from ..data.recording import MotionPlanner, record_episode
@@ -45,6 +46,8 @@ class CollectSettings:
     # what is sent.
     policy: str = ""
     policy_share: float = 0.5
+    # How the demonstrator's turner slides under a block (its direction's range and costs).
+    slide: SlideSettings = SlideSettings()
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.joint_error) and 0.0 <= self.joint_error <= 0.1):
@@ -99,10 +102,10 @@ def plan_specs(settings: CollectSettings, ingredients_file: str | None = None) -
 
 
 def default_planner_factory(kitchen: Kitchen, rng: np.random.Generator, joint_error: float = 0.0,
-                            tracking: TrackingSettings = BLIND) -> MotionPlanner:
+                            tracking: TrackingSettings = BLIND, slide: SlideSettings = SlideSettings()) -> MotionPlanner:
     from ..control.demonstrator import demonstrator_planner
 
-    return demonstrator_planner(rng, joint_error=joint_error, tracking=tracking)
+    return demonstrator_planner(rng, joint_error=joint_error, tracking=tracking, slide=slide)
 
 
 PlannerFactory = Callable[[Kitchen, np.random.Generator], MotionPlanner]
@@ -206,7 +209,7 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
         planner_factory = PolicyStatesFactory(settings.policy, settings.policy_share)
     elif planner_factory is None:
         planner_factory = functools.partial(default_planner_factory, joint_error=settings.joint_error,
-                                            tracking=settings.tracking)
+                                            tracking=settings.tracking, slide=settings.slide)
     elif settings.joint_error > 0 or settings.tracking.active or settings.policy:
         raise ValueError("joint_error, tracking and policy make the collection's own planners; a planner factory "
                          "of one's own perturbs its own motions")
@@ -240,7 +243,7 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
 
 # What makes an episode the one a folder means: a resumed or extended collection must match them
 # (repetitions, attempts, ingredients and amounts may grow; the worlds and the perturbation may not).
-_RESUME_FIELDS = ("world_preset", "base_seed", "joint_error", "tracking", "policy", "policy_share")
+_RESUME_FIELDS = ("world_preset", "base_seed", "joint_error", "tracking", "policy", "policy_share", "slide")
 
 
 def _check_resumable(out: Path, settings: CollectSettings) -> None:
