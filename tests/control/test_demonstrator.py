@@ -124,3 +124,13 @@ def test_a_ladle_that_foresees_too_small_a_catch_scoops_again_within_the_episode
     point = back_end.position + back_end.rotation @ working_point("ladle")
     assert point[2] + lowest_below_working_point("ladle", entry) == pytest.approx(lay.pot_bottom_z + bed + 0.01)
     assert np.hypot(*(point[:2] - np.array(lay.pot_center))) < lay.pot_radius - 0.03
+
+
+def test_slide_settings_from_plain_values_refuse_unknown_fields():
+    from toolsense.control.scripted import SlideSettings
+
+    settings = SlideSettings.from_fields({"yaw_range_deg": [-30, 30], "press": 0.004})
+    assert settings.yaw_range_deg == (-30.0, 30.0) and settings.press == 0.004
+    assert np.allclose(np.degrees(settings.yaws()), [-30, -15, 0, 15, 30])
+    with pytest.raises(ValueError, match="yaw_rang"):
+        SlideSettings.from_fields({"yaw_rang": [0, 1]})
