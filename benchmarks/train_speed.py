@@ -6,6 +6,9 @@
    in machine speed hit both alike. Prints min and median ms/epoch and their ratio.
 2. CAE training throughput (images/s, batch 32) at the quick and paper widths.
 3. CAE encoder latency at batch 1.
+4. Where the hand-written epoch's time goes (torch's profiler, per epoch): the per-step products
+   of the recurrence (forward and BPTT), the weight-gradient product, the data's drive, the
+   elementwise work, copies, the optimiser and the rest.
 
 Thread counts: 2 (this machine's cores) for the batched MTRNN epoch and the CAE training, the
 regime in which they run; the batch-1 encoder is timed with 1 and with 2 threads.
@@ -86,6 +89,44 @@ def benchmark_mtrnn(rounds: int, epochs_per_round: int) -> None:
     print(f"  gradients: largest relative difference {check_gradients_agree():.2e}")
 
 
+# torch operators by what they do in the hand-written epoch (the rest is "other")
+TIME_GROUPS = {
+    "recurrence products (addmm_ per step)": ("aten::addmm_", "aten::addmm"),
+    "weight-gradient product (mm)": ("aten::mm",),
+    "data drive (baddbmm)": ("aten::baddbmm",),
+    "elementwise": ("aten::sigmoid", "aten::addcmul_", "aten::addcmul", "aten::mul_", "aten::mul", "aten::sub",
+                    "aten::sub_", "aten::add_", "aten::add", "aten::square", "aten::sum", "aten::fill_", "aten::zero_"),
+    "copies": ("aten::copy_", "aten::clone"),
+    "optimiser (Adam)": ("Optimizer.step#Adam.step",),
+}
+
+
+def profile_mtrnn(epochs: int, threads: int) -> None:
+    """Per-epoch self time of the hand-written epoch, grouped as ``TIME_GROUPS``."""
+    from torch.profiler import ProfilerActivity, profile
+
+    torch.set_num_threads(threads)
+    timer = mtrnn_epoch_timer("hand-written", seed=0)
+    for _ in range(3):
+        timer()
+    with profile(activities=[ProfilerActivity.CPU]) as profiler:
+        for _ in range(epochs):
+            timer()
+    totals = {name: 0.0 for name in (*TIME_GROUPS, "other")}
+    for event in profiler.key_averages():
+        group = next((name for name, keys in TIME_GROUPS.items() if event.key in keys), "other")
+        if group == "optimiser (Adam)":  # the step's own children are counted in their groups
+            continue
+        totals[group] += event.self_cpu_time_total / 1000.0 / epochs
+    for event in profiler.key_averages():
+        if event.key in TIME_GROUPS["optimiser (Adam)"]:
+            totals["optimiser (Adam)"] = event.cpu_time_total / 1000.0 / epochs
+    print(f"Where an MTRNN epoch's time goes, {threads} thread{'s' if threads > 1 else ''}, {epochs} profiled "
+          f"epochs (self time, ms per epoch; the optimiser's total, its children also in their groups):")
+    for name, value in totals.items():
+        print(f"  {name:<40} {value:7.1f}")
+
+
 def benchmark_cae(steps: int) -> None:
     torch.set_num_threads(2)
     print("CAE training, batch 32, 2 threads (images/s); encoder latency at batch 1:")
@@ -131,9 +172,12 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--epochs-per-round", type=int, default=4)
     parser.add_argument("--cae-steps", type=int, default=6)
+    parser.add_argument("--profile-epochs", type=int, default=5)
     arguments = parser.parse_args()
     print(f"torch {torch.__version__}, CPU capability {torch.backends.cpu.get_cpu_capability()}")
     benchmark_mtrnn(arguments.rounds, arguments.epochs_per_round)
+    for threads in (1, 2):
+        profile_mtrnn(arguments.profile_epochs, threads)
     benchmark_cae(arguments.cae_steps)
 
 
