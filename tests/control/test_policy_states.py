@@ -9,7 +9,7 @@ import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
 from toolsense.control.closed_loop import ClosedLoop, LoopSettings, MotionGenerator
 from toolsense.control.demonstrator import Demonstrator
-from toolsense.control.policy_states import PolicyStatesPlanner, PolicyStatesSettings
+from toolsense.control.policy_states import PolicyStatesPlanner
 from toolsense.data.recording import record_episode
 from toolsense.experiments.collect import CollectSettings
 from toolsense.perception import SearchSettings
@@ -67,7 +67,7 @@ def test_a_planner_that_did_not_watch_the_stirring_refuses_to_plan(setup):
 def test_shares_outside_zero_to_one_and_a_policy_beside_a_perturbation_are_refused():
     for share in (0.0, 1.5, float("nan")):
         with pytest.raises(ValueError, match="policy_share"):
-            PolicyStatesSettings("m", share)
+            PolicyStatesPlanner(None, np.random.default_rng(0), 0, share, "m")
         with pytest.raises(ValueError, match="policy_share"):
             CollectSettings(policy="m", policy_share=share)
     with pytest.raises(ValueError, match="choose one"):

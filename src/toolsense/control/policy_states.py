@@ -23,7 +23,6 @@ episodes the judge passes, as it does for every demonstration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -34,17 +33,12 @@ from .demonstrator import Demonstrator
 from .tracking import ARM
 
 
-@dataclass(frozen=True)
-class PolicyStatesSettings:
-    """``model``: the policy's model folder (or ``builtin:NAME``); ``policy_share``: the share of
-    its command in what is sent (1: the policy alone drives, DAgger's beta = 0)."""
-
-    model: str
-    policy_share: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.policy_share, (int, float)) and 0.0 < self.policy_share <= 1.0):
-            raise ValueError(f"policy_share: must be within (0, 1], got {self.policy_share!r}")
+def check_policy_share(share: float) -> float:
+    """``share``, if it is a share of the arm command the policy can have: within (0, 1] (1: the
+    policy alone drives, DAgger's beta = 0)."""
+    if not (isinstance(share, (int, float)) and 0.0 < share <= 1.0):
+        raise ValueError(f"policy_share: must be within (0, 1], got {share!r}")
+    return float(share)
 
 
 class PolicyStatesExecution:
@@ -83,11 +77,10 @@ class PolicyStatesPlanner:
         self.loop = loop
         self.demonstrator = Demonstrator(rng)
         self.seed = seed
-        self.policy_share = policy_share
+        self.policy_share = check_policy_share(policy_share)
         self.model_name = model_name
         self._stirring: list[Observation] = []
         self._commands: list[np.ndarray] = []
-        self._prepared = False
 
     def watch_stirring(self, observation: Observation, command: np.ndarray) -> None:
         self._stirring.append(observation)
@@ -110,4 +103,4 @@ class PolicyStatesPlanner:
         return PolicyStatesExecution(kitchen, plan, generator, self.policy_share), description
 
 
-__all__ = ["PolicyStatesExecution", "PolicyStatesPlanner", "PolicyStatesSettings"]
+__all__ = ["PolicyStatesExecution", "PolicyStatesPlanner", "check_policy_share"]

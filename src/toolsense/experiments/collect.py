@@ -52,8 +52,10 @@ class CollectSettings:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.joint_error) and 0.0 <= self.joint_error <= 0.1):
             raise ValueError(f"joint_error: must be within [0, 0.1] rad, got {self.joint_error!r}")
-        if not (np.isfinite(self.policy_share) and 0.0 < self.policy_share <= 1.0):
-            raise ValueError(f"policy_share: must be within (0, 1], got {self.policy_share!r}")
+        if self.policy:
+            from ..control.policy_states import check_policy_share  # torch: only where a policy drives
+
+            check_policy_share(self.policy_share)
         if self.policy and (self.joint_error > 0 or self.tracking.active):
             raise ValueError("policy: the states a policy visits and a perturbed demonstrator are two variants "
                              "of the collection; choose one")
