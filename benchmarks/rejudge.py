@@ -22,11 +22,9 @@ from toolsense.world.judge import JudgeSettings
 def flips(stages: dict, judge: JudgeSettings = JudgeSettings()) -> bool:
     """Whether the trial these stages describe is served by the judge that counts the bowl's gain."""
     blocks = stages["unit"] == "blocks"
-    enough = (stages["bowl_amount"] >= judge.min_transfer_blocks - 1e-9 if blocks
-              else stages["bowl_amount"] > judge.min_transfer_ml)
-    tolerance = judge.spill_tolerance_blocks if blocks else judge.spill_tolerance_ml
-    return (stages["tool_grasping"] and not stages["picking_up"] and stages["pot_exits"] > 0 and enough
-            and stages["spilled_amount"] <= tolerance + 1e-9)
+    return (stages["tool_grasping"] and not stages["picking_up"] and stages["pot_exits"] > 0
+            and judge.enough(stages["bowl_amount"], blocks)
+            and stages["spilled_amount"] <= judge.spill_tolerance(blocks) + 1e-9)
 
 
 def main() -> None:

@@ -251,12 +251,13 @@ def collect(
         except (ValueError, TypeError) as error:
             _fail(f"--slide: {error}")
     if policy is not None:
-        if joint_error > 0:
-            _fail("--policy and --joint-error are two variants of the collection; choose one")
         from .model import load_model
 
+        try:  # CollectSettings refuses a policy beside a perturbation
+            settings = dataclasses.replace(settings, policy=policy, policy_share=policy_share)
+        except ValueError as error:
+            _fail(f"--policy: {error}")
         load_model(policy)  # refuse a bad model folder here, not in every worker
-        settings = dataclasses.replace(settings, policy=policy, policy_share=policy_share)
     file = _ingredient_file(ingredients_file)
     pool = _backend(backend, address)
     total = len(plan_specs(settings, file))

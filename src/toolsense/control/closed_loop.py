@@ -209,22 +209,6 @@ class ClosedLoop:
         stirring = kitchen.stir(on_step=lambda _: commands.append(kitchen.command))
         return stirring, commands
 
-    def _enter_motion(self, slow_state: np.ndarray, observed: np.ndarray,
-                      stir_steps: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """The network's state and first prediction at the motion's start: re-run from the Cs(0)
-        found over the stirring data at the entry feedback rate, as a training sequence flows."""
-        mtrnn = self.model.mtrnn
-        with torch.no_grad():
-            slow = torch.as_tensor(slow_state[None], dtype=torch.float32, device=self.model.device)
-            internal = mtrnn.initial_state(slow)
-            rows = torch.as_tensor(observed, dtype=torch.float32, device=self.model.device)
-            prediction = rows[:1]
-            for t in range(stir_steps):
-                io_input = rows[t:t + 1] if t == 0 else mix_feedback(prediction, rows[t:t + 1], self.entry_rate)
-                internal = mtrnn.step(internal, io_input)
-                prediction = mtrnn.prediction(internal)
-        return internal, prediction
-
     def _generate_motion(self, kitchen: Kitchen, slow_state: np.ndarray, observed: np.ndarray,
                          keep_arrays: bool) -> _Motion:
         """Step 4, judged as it goes (step 5's monitor watches every step)."""
@@ -289,8 +273,19 @@ class MotionGenerator:
     """
 
     def __init__(self, loop: ClosedLoop, slow_state: np.ndarray, observed: np.ndarray, stir_steps: int) -> None:
+        """Enter the motion part: the network re-run from the Cs(0) found over the stirring data
+        ``observed`` at the loop's entry feedback rate, as a training sequence flows into it."""
         self.loop = loop
-        self.internal, self.prediction = loop._enter_motion(slow_state, observed, stir_steps)
+        mtrnn, device = loop.model.mtrnn, loop.model.device
+        with torch.no_grad():
+            internal = mtrnn.initial_state(torch.as_tensor(slow_state[None], dtype=torch.float32, device=device))
+            rows = torch.as_tensor(observed, dtype=torch.float32, device=device)
+            prediction = rows[:1]
+            for t in range(stir_steps):
+                io_input = rows[t:t + 1] if t == 0 else mix_feedback(prediction, rows[t:t + 1], loop.entry_rate)
+                internal = mtrnn.step(internal, io_input)
+                prediction = mtrnn.prediction(internal)
+        self.internal, self.prediction = internal, prediction
 
     def command(self, previous_arm: np.ndarray) -> np.ndarray:
         """The next robot command (8,); ``previous_arm``: the arm joint targets in force."""

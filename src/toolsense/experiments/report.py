@@ -133,8 +133,13 @@ def _per_ingredient(summary: dict[str, Any], condition: str) -> list[str]:
     return lines
 
 
+def _set_label(name: str) -> str:
+    """An input set ("image,force") as the report names it ("image+force")."""
+    return name.replace(",", "+")
+
+
 def _ablation_table(summaries: dict[str, dict[str, Any]]) -> list[str]:
-    return _stage_rows("inputs (+ motor, grip)", [(name.replace(",", "+"), summary["conditions"]["fast"])
+    return _stage_rows("inputs (+ motor, grip)", [(_set_label(name), summary["conditions"]["fast"])
                                                   for name, summary in summaries.items()])
 
 
@@ -260,7 +265,7 @@ def write_report(run_dir: Path, studies: dict[str, Path], latent_dir: Path | Non
     if ablated:
         lines += ["", "## Modality ablation (trained ingredients, active perception)", ""] + _ablation_table(ablated)
         # the paper's Fig. 10: each input set's success at each stage
-        stage_figure({name.replace(",", "+"): {"conditions": {"fast": summary["conditions"]["fast"]}}
+        stage_figure({_set_label(name): {"conditions": {"fast": summary["conditions"]["fast"]}}
                       for name, summary in ablated.items()}, run_dir / "ablation_stages.png")
         lines += ["", "![stage success per input set](ablation_stages.png)"]
     if showcase_dir is not None:

@@ -54,6 +54,16 @@ class JudgeSettings:
     debounce_steps: int = 3  # a tool counts as grasped after this many consecutive held steps
     exit_clearance: float = 0.02  # the working end has left the pot this far above its rim (m)
 
+    def enough(self, amount: float, blocks: bool) -> bool:
+        """Whether ``amount`` (blocks, or ml) is the success amount: more than 50 ml, at least 1 block."""
+        if blocks:
+            return amount >= self.min_transfer_blocks - 1e-9
+        return amount > self.min_transfer_ml
+
+    def spill_tolerance(self, blocks: bool) -> float:
+        """How much may land outside pot and bowl (blocks, or ml)."""
+        return self.spill_tolerance_blocks if blocks else self.spill_tolerance_ml
+
 
 @dataclass
 class StageRecord:
@@ -143,9 +153,7 @@ class TrialMonitor:
                 self.picked_amount, self.picked_step = load, self.step
 
     def _enough(self, amount: float) -> bool:
-        if self.truth.ingredient.kind is Kind.BLOCK:
-            return amount >= self.settings.min_transfer_blocks - 1e-9
-        return amount > self.settings.min_transfer_ml
+        return self.settings.enough(amount, self.truth.ingredient.kind is Kind.BLOCK)
 
     def verdict(self) -> StageRecord:
         world = self.truth
@@ -157,7 +165,7 @@ class TrialMonitor:
         if self.picked_amount is not None:
             picked = max(picked, bowl - (self._bowl_before or 0.0))
         blocks = world.ingredient.kind is Kind.BLOCK
-        tolerance = self.settings.spill_tolerance_blocks if blocks else self.settings.spill_tolerance_ml
+        tolerance = self.settings.spill_tolerance(blocks)
 
         failure = ""
         selection = self.first_tool == right
