@@ -1,7 +1,7 @@
 """Success of the scripted demonstrator and its wrong variants over the ingredient catalogue.
 
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
-              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01] [--tracking '{"rejection": 1, "trend": 1}']
+              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01] [--tracking '{"rejection": 1, "trend": 1}'] [--rehearsals 4]
               [--layout '{"pot_radius": 0.075}'] [--scoop '{"start": -0.03, "end": 0.03}']
               [--slide '{"yaw_range_deg": [-45, 45]}'] [--world '{"wrist_spring": 300}']
 
@@ -23,6 +23,9 @@ arm's angles (``toolsense.control.tracking``): how much of that error re-plannin
 ``--random-ingredients N --seed S`` runs N ingredients nobody wrote down instead, drawn within
 the catalogue's ranges per kind (thin slices and soft grippy blocks among them) at their declared
 600 ml or 1 block: whether the demonstrator's rules follow from the physics.
+``--rehearsals N`` lets the correct demonstrator rehearse up to N plans (each simulated ahead
+under the judge, ``Demonstrator.plan``) and act on the first that serves: how often some plan of
+its repertoire serves a world, against how often its first does.
 ``--layout``, ``--scoop``, ``--slide`` and ``--world`` override the kitchen's layout, the ladle's
 scoop, the turner's slide and the world's settings over the preset (JSON, as in
 ``ladle_scoop.py``): what the kitchen's proportions, the robot and the demonstrator's habits do
@@ -54,16 +57,17 @@ from overrides import layout_from, scoop_settings, slide_settings, world_from  #
 
 def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0,
               scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
-              tracking: TrackingSettings = BLIND) -> dict:
+              tracking: TrackingSettings = BLIND, rehearsals: int = 1) -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import demonstration_trial
 
     offsets = smooth_joint_error(joint_error, kitchen.config.motion_steps, seed) if joint_error > 0 else None
     record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000),
-                                          scoop=scoop, slide=slide, offsets=offsets, tracking=tracking)
+                                          scoop=scoop, slide=slide, offsets=offsets, tracking=tracking,
+                                          rehearsals=rehearsals)
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
             "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
-            "failure": record.failure}
+            "failure": record.failure, "rehearsals": choices.rehearsals if choices else 0}
 
 
 def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
@@ -76,7 +80,8 @@ def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
 
 
 def _job(args: tuple) -> list[dict]:
-    ingredient, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text, tracking = args
+    (ingredient, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text, tracking,
+     rehearsals) = args
     name = ingredient.name
     kitchen = Kitchen(ingredient, amount, world_from(preset, world_text).replace(render=False),
                       layout_from(layout_text))
@@ -86,7 +91,7 @@ def _job(args: tuple) -> list[dict]:
     for variant in variants:
         for seed in seeds:
             try:
-                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide, tracking)
+                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide, tracking, rehearsals)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
@@ -116,6 +121,8 @@ def main() -> None:
     parser.add_argument("--scoop", default="{}", help="ScoopSettings fields as JSON (dig_tilt, entry_tip in degrees)")
     parser.add_argument("--slide", default="{}", help="SlideSettings fields as JSON (yaw_range_deg)")
     parser.add_argument("--world", default="{}", help="WorldConfig fields as JSON over the preset (wrist_spring)")
+    parser.add_argument("--rehearsals", type=int, default=1, help="plans the correct demonstrator may rehearse "
+                        "(simulated ahead under the judge) before it acts; 1: it acts on its first plan")
     parser.add_argument("--heavy-g", type=float, default=90.0,
                         help="g: the weak grip's success is also counted on the expected loads this heavy and more")
     args = parser.parse_args()
@@ -144,7 +151,7 @@ def main() -> None:
             amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
             jobs.append((ingredient, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
-                         args.layout, args.scoop, args.slide, args.world, tracking))
+                         args.layout, args.scoop, args.slide, args.world, tracking, args.rehearsals))
     start = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
@@ -154,7 +161,8 @@ def main() -> None:
                 extra = f"  {r['failure']}" if r["failure"] else ""
                 print(f"{r['ingredient']:>13} {r['amount']:>5g} {r['variant']:>10} seed {r['seed']}: "
                       f"{'OK  ' if r['success'] else 'fail'} held {str(r['held']):>7} grip {r['grip']:5.1f} "
-                      f"picked {r['picked']:6.1f} bowl {r['bowl']:6.1f} spilled {r['spilled']:5.1f}{extra}", flush=True)
+                      f"picked {r['picked']:6.1f} bowl {r['bowl']:6.1f} spilled {r['spilled']:5.1f}"
+                      f"{'' if args.rehearsals == 1 else ' plans ' + str(r.get('rehearsals', 0))}{extra}", flush=True)
     print(f"\nsuccess per ingredient and variant ({time.perf_counter() - start:.0f} s):")
     print(f"{'ingredient':>13} " + " ".join(f"{v:>11}" for v in variants))
     for name in names:

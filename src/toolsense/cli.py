@@ -220,6 +220,8 @@ def collect(
                                        "command in what is sent (1: the policy alone drives)"),
     slide: Optional[str] = typer.Option(None, help="the turner's slide under a block as JSON, e.g. "
                                         "'{\"yaw_range_deg\": [-30, 30]}' (control/scripted.py: SlideSettings)"),
+    rehearsals: int = typer.Option(1, min=1, max=64, help="plans the demonstrator may rehearse (simulated ahead "
+                                   "under the judge) before it acts on the first that serves; 1: its first plan"),
     backend: str = BACKEND_OPTION,
     address: Optional[str] = ADDRESS_OPTION,
 ) -> None:
@@ -238,6 +240,7 @@ def collect(
         settings = dataclasses.replace(settings, max_attempts=max_attempts)
     if repetitions is not None:
         settings = dataclasses.replace(settings, repetitions=repetitions)
+    settings = dataclasses.replace(settings, rehearsals=rehearsals)
     if joint_error > 0:
         from .control.tracking import TrackingSettings
 

@@ -17,7 +17,8 @@ import toolsense  # noqa: F401
 from toolsense.control.demonstrator import Demonstrator, demonstration_trial
 from toolsense.control.tracking import ROBUST
 from toolsense.world import ENV_ID, Kitchen, default_catalogue, world_preset
-from toolsense.world.judge import StageRecord
+from toolsense.world.judge import StageRecord, TrialMonitor
+from toolsense.world.truth import KitchenTruth
 
 SEED = 0
 
@@ -68,6 +69,35 @@ def test_a_perturbed_plan_fails_blind_and_serves_when_the_demonstrator_corrects_
     blind = demonstration_trial(kitchen, SEED, offsets=offsets)[0]
     corrected = demonstration_trial(kitchen, SEED, offsets=offsets, tracking=ROBUST)[0]
     assert plain.success and not blind.success and corrected.success, (blind.failure, corrected.failure)
+    kitchen.close()
+
+
+def test_a_rehearsal_foresees_the_trial_exactly_and_leaves_the_kitchen_as_it_was(catalogue, world):
+    kitchen = Kitchen(catalogue["bread"], 1, world)
+    kitchen.perception_part(1)
+    actions, _ = Demonstrator(np.random.default_rng(1)).plan(kitchen)
+    before = kitchen.full_state()
+    foreseen = Demonstrator.rehearse(kitchen, actions)
+    assert np.array_equal(kitchen.full_state(), before)
+    monitor = TrialMonitor(KitchenTruth(kitchen))
+    for action in actions:
+        kitchen.step(action)
+        monitor.observe()
+    assert monitor.verdict() == foreseen and not foreseen.success  # this world's first plan fails
+    kitchen.close()
+
+
+def test_a_rehearsing_demonstrator_acts_on_the_first_plan_that_serves(catalogue, world):
+    kitchen = Kitchen(catalogue["bread"], 1, world)
+    first, unrehearsed = demonstration_trial(kitchen, 1)
+    record, choices = demonstration_trial(kitchen, 1, rehearsals=3)
+    assert not first.success and record.success, (first.failure, record.failure)
+    assert unrehearsed.rehearsals == 0 and choices.rehearsals == 2 and choices.rehearsal_served
+    assert (choices.approach_x, choices.approach_y) != (unrehearsed.approach_x, unrehearsed.approach_y)
+    # the wrong variants never rehearse: they must fail as their choice makes them
+    assert Demonstrator(np.random.default_rng(1), "wrong_tool", rehearsals=3).plan(kitchen)[1].rehearsals == 0
+    with pytest.raises(ValueError, match="rehearsals"):
+        Demonstrator(np.random.default_rng(1), rehearsals=0)
     kitchen.close()
 
 

@@ -119,3 +119,14 @@ def test_a_folder_collected_with_another_perturbation_is_not_resumed_into(tmp_pa
         _check_resumable(tmp_path, dataclasses.replace(SETTINGS, slide=SlideSettings.from_fields({"yaw_range_deg": [-30, 30]})))
     with pytest.raises(DatasetError, match=r"field 'settings\.policy'"):
         _check_resumable(tmp_path, dataclasses.replace(SETTINGS, policy="runs/model"))
+    with pytest.raises(DatasetError, match=r"field 'settings\.rehearsals'"):
+        _check_resumable(tmp_path, dataclasses.replace(SETTINGS, rehearsals=4))
+
+
+def test_rehearsals_are_a_whole_number_and_not_beside_a_policy():
+    with pytest.raises(ValueError, match="rehearsals"):
+        dataclasses.replace(SETTINGS, rehearsals=0)
+    with pytest.raises(ValueError, match="rehearsals"):
+        dataclasses.replace(SETTINGS, rehearsals=2.5)
+    with pytest.raises(ValueError, match="rehearsals"):
+        dataclasses.replace(SETTINGS, rehearsals=3, policy="runs/model")

@@ -82,6 +82,8 @@ class DemoChoices:
     speed: float  # duration multiplier (natural variation of tempo; quickened to fit a second pass)
     first_catch_ml: float | None = None  # ladle: what the first pass was foreseen to catch, if looked at
     second_pass_x: float | None = None  # ladle: world x of the second pass's lane, None: one pass
+    rehearsals: int = 0  # plans rehearsed before this one was shown (0: none rehearsed)
+    rehearsal_served: bool | None = None  # whether its rehearsal served (None: not rehearsed)
 
     def to_dict(self) -> dict[str, Any]:
         return {"policy": "scripted demonstrator", **asdict(self)}
@@ -113,10 +115,11 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
 
     The blade slides along its own length (the grasp resists that push with the pads' normals),
     so the slide's direction is the tool's yaw, within ``slide``'s range. For each
-    block on the bottom and each candidate direction, the blade should start with its tip 6 mm
-    short of the block's near edge and its heel clear of the pot's wall, and end with its tip
+    block on the bottom and each candidate direction, the blade should start with its tip
+    ``slide.tip_margin`` short of the block's near edge and its heel clear of the pot's wall, and end with its tip
     beyond the block's middle; the choice comes closest to both (``rank`` 1, 2, ...: the next
-    best, for when the best is out of the arm's reach). The slide ends with the tip at the far
+    best that differs, another block or a direction ``slide.rank_spread_deg`` away, for when the
+    best is out of the arm's reach or its rehearsal failed). The slide ends with the tip at the far
     wall, which stops the block so the blade gets under it.
     """
     lay = kitchen.layout
@@ -139,7 +142,7 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
             if side >= lay.pot_radius - 0.01:
                 continue
             reach = math.sqrt((lay.pot_radius - 0.006) ** 2 - side ** 2)  # heel and tip stay this close to the centre line
-            wanted_heel = along - half_extent - 0.006 - length
+            wanted_heel = along - half_extent - slide.tip_margin - length
             heel = max(wanted_heel, -reach)
             short_of_centre = max(0.0, along + 0.01 - (reach - 0.004))  # the tip must end beyond the block's middle
             off_radius = abs(math.atan2(offset[0] * direction[1] - offset[1] * direction[0], offset @ direction))
@@ -150,7 +153,13 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     if not candidates:
         raise IKError("no block lies on the pot's bottom where a turner could slide under it")
     candidates.sort(key=lambda candidate: candidate[0])
-    _, target, yaw, heel, tip_end, perpendicular = candidates[min(rank, len(candidates) - 1)]
+    # the next best differs: another block, or a direction at least ``rank_spread_deg`` from the better ones
+    distinct: list[tuple[float, int, float, float, float, np.ndarray]] = []
+    for candidate in candidates:
+        if all(candidate[1] != kept[1] or abs(math.remainder(candidate[2] - kept[2], 2 * math.pi))
+               >= math.radians(slide.rank_spread_deg) for kept in distinct):
+            distinct.append(candidate)
+    _, target, yaw, heel, tip_end, perpendicular = distinct[min(rank, len(distinct) - 1)]
     yaw += math.radians(rng.uniform(-3.0, 3.0))
     direction = slide_direction(yaw)
     start = centre + perpendicular + direction * (heel + length / 2 + rng.uniform(0.0, 0.003))
@@ -162,13 +171,17 @@ class Demonstrator:
     """Plans the motion part for one trial. ``rng`` gives the natural variation between trials."""
 
     def __init__(self, rng: np.random.Generator, variant: str = "correct",
-                 scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings()) -> None:
+                 scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
+                 rehearsals: int = 1) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"unknown demonstrator variant {variant!r}; known: {', '.join(VARIANTS)}")
+        if not (isinstance(rehearsals, int) and rehearsals >= 1):
+            raise ValueError(f"rehearsals: must be a whole number of at least 1, got {rehearsals!r}")
         self.rng = rng
         self.variant = variant
         self.scoop = scoop
         self.slide = slide
+        self.rehearsals = rehearsals
         self._ik: dict[Any, ArmIK] = {}
 
     def ik(self, kitchen: Kitchen) -> ArmIK:
@@ -296,11 +309,48 @@ class Demonstrator:
         Some draws of the natural variation put a pose just out of the arm's reach (the cup
         sweeps close to the right arm's limits); the demonstrator then draws again, as a person
         would adjust, up to ``attempts`` times.
+
+        With ``rehearsals`` above 1 the correct variant rehearses each plan before acting on it:
+        the whole motion part simulated ahead (``Kitchen.lookahead``, exactly what executing it
+        would do) under the judge, and, if the rehearsal fails, a new plan (a fresh draw of the
+        natural variation; for a block, the next best slide, ``block_slide``'s ``rank``), up to
+        ``rehearsals`` plans. None served: the first plan is kept. It is the demonstrator with
+        the world's own model in its head, a privileged teacher: the motion of each plan is
+        unchanged, only which of them is shown. The wrong variants never rehearse (they must
+        fail as their choice makes them).
         """
+        if self.rehearsals == 1 or self.variant != "correct":
+            return self._plan(kitchen, attempts)
+        first: tuple[np.ndarray, DemoChoices] | None = None
+        for rehearsal in range(self.rehearsals):
+            try:
+                actions, choices = self._plan(kitchen, attempts, first_rank=rehearsal)
+            except IKError:
+                if first is None and rehearsal == self.rehearsals - 1:
+                    raise
+                continue
+            served = self.rehearse(kitchen, actions).success
+            choices = dataclasses.replace(choices, rehearsals=rehearsal + 1, rehearsal_served=served)
+            if served:
+                return actions, choices
+            if first is None:
+                first = actions, choices
+        assert first is not None
+        return first[0], dataclasses.replace(first[1], rehearsals=self.rehearsals)
+
+    @staticmethod
+    def rehearse(kitchen: Kitchen, actions: np.ndarray) -> StageRecord:
+        """The judge's verdict on ``actions`` simulated ahead from the kitchen as it is (left as it is)."""
+        monitor = TrialMonitor(KitchenTruth(kitchen))
+        with kitchen.lookahead(actions, on_step=lambda _: monitor.observe()):
+            return monitor.verdict()
+
+    def _plan(self, kitchen: Kitchen, attempts: int, first_rank: int = 0) -> tuple[np.ndarray, DemoChoices]:
+        """One plan (``plan`` without rehearsing); ``first_rank``: the block slide's rank to try first."""
         for attempt in range(attempts):
             choices = self.choose(kitchen)
             try:
-                actions, choices = self._plan_choices(kitchen, choices, attempt)
+                actions, choices = self._plan_choices(kitchen, choices, first_rank + attempt)
                 if (self.scoop.second_pass_below_ml > 0 and choices.tool == "ladle" and choices.variant == "correct"
                         and kitchen.ingredient.kind is not Kind.BLOCK):
                     actions, choices = self._with_second_pass(kitchen, actions, choices, attempt)
@@ -371,7 +421,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                         rng: np.random.Generator | None = None,
                         scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
                         offsets: np.ndarray | None = None, tracking: TrackingSettings = BLIND,
-                        on_step: Callable[[Observation], None] | None = None
+                        on_step: Callable[[Observation], None] | None = None, rehearsals: int = 1
                         ) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
@@ -379,7 +429,8 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     ``rng`` (default: seeded with ``seed``), the ladle scoops with ``scoop``, the turner slides
     with ``slide``. ``offsets`` (steps, 8) are added to every command sent (how precisely a
     policy must follow the plan); ``tracking`` says how the demonstrator corrects what it sees
-    of them (`toolsense.control.tracking`; blind by default).
+    of them (`toolsense.control.tracking`; blind by default). ``rehearsals``: how many plans the
+    demonstrator may rehearse before it acts (`Demonstrator.plan`).
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     ``on_step`` is handed every observation, the stirring's once it is over, then each motion
     step's after the judge saw it (to keep what the trial sensed; it changes nothing in the trial).
@@ -391,7 +442,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     monitor = TrialMonitor(KitchenTruth(kitchen))
     try:
         actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant,
-                                        scoop, slide).plan(kitchen)
+                                        scoop, slide, rehearsals).plan(kitchen)
     except IKError as error:
         return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
     follower = PlanFollower(kitchen, actions, tracking, offsets)
@@ -405,15 +456,17 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
 
 def demonstrator_planner(rng: np.random.Generator, variant: str = "correct", joint_error: float = 0.0,
                          tracking: TrackingSettings = BLIND,
-                         slide: SlideSettings = SlideSettings()) -> Callable[[Kitchen], tuple[Any, dict]]:
+                         slide: SlideSettings = SlideSettings(),
+                         rehearsals: int = 1) -> Callable[[Kitchen], tuple[Any, dict]]:
     """A ``MotionPlanner`` for ``toolsense.data.recording``: kitchen -> (motion, choices dict).
 
-    ``slide``: how the turner slides under a block (`SlideSettings`).
+    ``slide``: how the turner slides under a block (`SlideSettings`); ``rehearsals``: how many
+    plans it may rehearse before it acts (`Demonstrator.plan`).
     ``joint_error`` > 0 (rad) perturbs every command sent by a smooth error of that size, seeded
     from ``rng``, and ``tracking`` is how the demonstrator answers it: a recovery demonstration
     (the recorded command is the demonstrator's, the perturbed one is recorded as executed).
     """
-    demonstrator = Demonstrator(rng, variant, slide=slide)
+    demonstrator = Demonstrator(rng, variant, slide=slide, rehearsals=rehearsals)
 
     def planner(kitchen: Kitchen) -> tuple[Any, dict]:
         actions, choices = demonstrator.plan(kitchen)

@@ -189,6 +189,10 @@ class SlideSettings:
     yaw_range_deg: tuple[float, float] = (-120.0, 180.0)
     yaw_step_deg: float = 15.0
     press: float = 0.002  # m: the blade is aimed this far below the pot's bottom while it slides
+    # m the blade's tip comes down short of the block's near edge (where the room behind it allows)
+    tip_margin: float = 0.006
+    # deg between the directions of the slides tried one after the other under one block
+    rank_spread_deg: float = 45.0
     yaw_cost: float = 0.0005  # m of lost room behind the block worth one radian of turning away from +y
     # m of lost room worth one radian between the slide and the pot's radius through the block
     # (pushed off its radius, a block against the round wall may slide along it; docs/demonstrations.md)
