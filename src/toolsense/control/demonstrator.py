@@ -82,7 +82,7 @@ class DemoChoices:
     speed: float  # duration multiplier (natural variation of tempo; quickened to fit a second pass)
     first_catch_ml: float | None = None  # ladle: what the first pass was foreseen to catch, if looked at
     second_pass_x: float | None = None  # ladle: world x of the second pass's lane, None: one pass
-    rehearsals: int = 0  # plans rehearsed before this one was shown (0: none rehearsed)
+    rehearsals: int = 0  # plans rehearsed (0: none); the one shown is the first that served, else the first
     rehearsal_served: bool | None = None  # whether its rehearsal served (None: not rehearsed)
 
     def to_dict(self) -> dict[str, Any]:
