@@ -110,7 +110,7 @@ def slide_direction(yaw: float) -> np.ndarray:
 
 
 def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
-                slide: SlideSettings = SlideSettings()) -> tuple[int, np.ndarray, np.ndarray, float]:
+                slide: SlideSettings = SlideSettings(), alternative: int = 0) -> tuple[int, np.ndarray, np.ndarray, float]:
     """(block, start, end, yaw) of the turner's slide: blade-centre positions (x, y) and tool yaw.
 
     The blade slides along its own length (the grasp resists that push with the pads' normals),
@@ -118,8 +118,10 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     block on the bottom and each candidate direction, the blade should start with its tip
     ``slide.tip_margin`` short of the block's near edge and its heel clear of the pot's wall, and end with its tip
     beyond the block's middle; the choice comes closest to both (``rank`` 1, 2, ...: the next
-    best that differs, another block or a direction ``slide.rank_spread_deg`` away, for when the
-    best is out of the arm's reach or its rehearsal failed). The slide ends with the tip at the far
+    best, for when the best is out of the arm's reach). ``alternative`` 1, 2, ... starts the
+    ranking at the next best slide that differs from the better ones, another block or a direction
+    ``slide.rank_spread_deg`` away (after a failed rehearsal: the slide 15 deg beside a failed one
+    fails the same way). The slide ends with the tip at the far
     wall, which stops the block so the blade gets under it.
     """
     lay = kitchen.layout
@@ -153,13 +155,14 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     if not candidates:
         raise IKError("no block lies on the pot's bottom where a turner could slide under it")
     candidates.sort(key=lambda candidate: candidate[0])
-    # the next best differs: another block, or a direction at least ``rank_spread_deg`` from the better ones
-    distinct: list[tuple[float, int, float, float, float, np.ndarray]] = []
-    for candidate in candidates:
-        if all(candidate[1] != kept[1] or abs(math.remainder(candidate[2] - kept[2], 2 * math.pi))
-               >= math.radians(slide.rank_spread_deg) for kept in distinct):
-            distinct.append(candidate)
-    _, target, yaw, heel, tip_end, perpendicular = distinct[min(rank, len(distinct) - 1)]
+    # the alternatives: another block, or a direction at least ``rank_spread_deg`` from the better ones
+    heads: list[int] = []
+    for index, candidate in enumerate(candidates):
+        if all(candidate[1] != candidates[head][1] or abs(math.remainder(candidate[2] - candidates[head][2], 2 * math.pi))
+               >= math.radians(slide.rank_spread_deg) for head in heads):
+            heads.append(index)
+    first = heads[min(alternative, len(heads) - 1)]
+    _, target, yaw, heel, tip_end, perpendicular = candidates[min(first + rank, len(candidates) - 1)]
     yaw += math.radians(rng.uniform(-3.0, 3.0))
     direction = slide_direction(yaw)
     start = centre + perpendicular + direction * (heel + length / 2 + rng.uniform(0.0, 0.003))
@@ -231,8 +234,8 @@ class Demonstrator:
                            1000.0 * self.scoop.press_for(kitchen.amount, kitchen.ingredient.bulk_density), target,
                            round(float(rng.uniform(0.93, 1.07)), 3))
 
-    def _aim_slide(self, kitchen: Kitchen, choices: DemoChoices, rank: int) -> DemoChoices:
-        target, start, end, yaw = block_slide(kitchen, self.rng, rank, self.slide)
+    def _aim_slide(self, kitchen: Kitchen, choices: DemoChoices, rank: int, alternative: int = 0) -> DemoChoices:
+        target, start, end, yaw = block_slide(kitchen, self.rng, rank, self.slide, alternative)
         return dataclasses.replace(choices, approach_x=round(float(start[0]), 4), approach_y=round(float(start[1]), 4),
                                    end_x=round(float(end[0]), 4), end_y=round(float(end[1]), 4),
                                    yaw_deg=round(math.degrees(yaw), 2), target_body=target)
@@ -313,7 +316,7 @@ class Demonstrator:
         With ``rehearsals`` above 1 the correct variant rehearses each plan before acting on it:
         the whole motion part simulated ahead (``Kitchen.lookahead``, exactly what executing it
         would do) under the judge, and, if the rehearsal fails, a new plan (a fresh draw of the
-        natural variation; for a block, the next best slide, ``block_slide``'s ``rank``), up to
+        natural variation; for a block, the next slide that differs, ``block_slide``'s ``alternative``), up to
         ``rehearsals`` plans. None served: the first plan is kept. It is the demonstrator with
         the world's own model in its head, a privileged teacher: the motion of each plan is
         unchanged, only which of them is shown. The wrong variants never rehearse (they must
@@ -324,7 +327,7 @@ class Demonstrator:
         first: tuple[np.ndarray, DemoChoices] | None = None
         for rehearsal in range(self.rehearsals):
             try:
-                actions, choices = self._plan(kitchen, attempts, first_rank=rehearsal)
+                actions, choices = self._plan(kitchen, attempts, alternative=rehearsal)
             except IKError:
                 if first is None and rehearsal == self.rehearsals - 1:
                     raise
@@ -345,12 +348,13 @@ class Demonstrator:
         with kitchen.lookahead(actions, on_step=lambda _: monitor.observe()):
             return monitor.verdict()
 
-    def _plan(self, kitchen: Kitchen, attempts: int, first_rank: int = 0) -> tuple[np.ndarray, DemoChoices]:
-        """One plan (``plan`` without rehearsing); ``first_rank``: the block slide's rank to try first."""
+    def _plan(self, kitchen: Kitchen, attempts: int, alternative: int = 0) -> tuple[np.ndarray, DemoChoices]:
+        """One plan (``plan`` without rehearsing); ``alternative``: which of the block's distinct slides
+        to start from (``block_slide``)."""
         for attempt in range(attempts):
             choices = self.choose(kitchen)
             try:
-                actions, choices = self._plan_choices(kitchen, choices, first_rank + attempt)
+                actions, choices = self._plan_choices(kitchen, choices, attempt, alternative)
                 if (self.scoop.second_pass_below_ml > 0 and choices.tool == "ladle" and choices.variant == "correct"
                         and kitchen.ingredient.kind is not Kind.BLOCK):
                     actions, choices = self._with_second_pass(kitchen, actions, choices, attempt)
@@ -363,14 +367,15 @@ class Demonstrator:
             actions = np.concatenate([actions, np.repeat(actions[-1:], steps - len(actions), axis=0)])
         return actions[:steps], choices
 
-    def _plan_choices(self, kitchen: Kitchen, choices: DemoChoices, attempt: int) -> tuple[np.ndarray, DemoChoices]:
+    def _plan_choices(self, kitchen: Kitchen, choices: DemoChoices, attempt: int,
+                      alternative: int = 0) -> tuple[np.ndarray, DemoChoices]:
         """The whole motion for ``choices`` (the turner's slide aimed where the block will lie)."""
         hz = kitchen.config.control_hz
         rack = plan(self.ik(kitchen), kitchen.arm_angles, kitchen.command[6], kitchen.command[7],
                     pick_from_rack(kitchen.layout, choices.tool, choices.grip, speed=choices.speed), hz)
         if choices.tool == "turner" and kitchen.ingredient.kind is Kind.BLOCK:
             with kitchen.lookahead(rack):  # a block may still be rolling: aim where it lies then
-                choices = self._aim_slide(kitchen, choices, rank=attempt)
+                choices = self._aim_slide(kitchen, choices, rank=attempt, alternative=alternative)
         last = rack[-1]
         rest = plan(self.ik(kitchen), last[:6], last[6], last[7], self.segments(kitchen, choices), hz)
         return np.concatenate([rack, rest]), choices
