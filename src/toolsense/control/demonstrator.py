@@ -130,10 +130,13 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     on_bottom = np.flatnonzero(positions[:, 2] < positions[:, 2].min() + 0.01)
     length, width = TURNER_BLADE
     sx, sy, _ = kitchen.ingredient.block_size
+    yaws = [yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{index}").id]) for index in range(len(positions))]
+    cores = [_rectangle(positions[index, :2], yaws[index], LANDING_CORE * sx / 2, LANDING_CORE * sy / 2)
+             for index in range(len(positions))]
     candidates: list[tuple[float, int, float, float, float, np.ndarray]] = []
     for body_index in on_bottom:
         offset = positions[body_index, :2] - centre
-        block_yaw = yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{body_index}").id])
+        block_yaw = yaws[body_index]
         long_axis = np.array([math.cos(block_yaw), math.sin(block_yaw)])
         short_axis = np.array([-long_axis[1], long_axis[0]])
         for yaw in slide.yaws():
@@ -151,6 +154,11 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
             score = ((heel - wanted_heel) + 2.0 * short_of_centre + slide.yaw_cost * abs(yaw)
                      + slide.radial_cost * off_radius + slide.extent_cost * 2.0 * half_extent)
             start_heel = -reach if slide.from_wall else heel
+            if slide.landing_cost > 0 and len(positions) > 1:
+                blade = _rectangle(centre + offset + direction * (start_heel + length / 2 - along), yaw + math.pi / 2,
+                                   length / 2, width / 2)
+                if any(_overlap(blade, cores[other]) for other in range(len(positions)) if other != body_index):
+                    score += slide.landing_cost
             candidates.append((score, int(body_index), yaw, start_heel, reach - 0.004, offset - along * direction))
     if not candidates:
         raise IKError("no block lies on the pot's bottom where a turner could slide under it")
@@ -168,6 +176,30 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     start = centre + perpendicular + direction * (heel + length / 2 + rng.uniform(0.0, 0.003))
     end = centre + perpendicular + direction * (tip_end - length / 2)
     return target, start, end, yaw
+
+
+# The part of another block's footprint the blade must not come down on (``SlideSettings.landing_cost``):
+# its core, since a thin blade lands harmlessly on a rounded or soft block's edge, or slides under it.
+LANDING_CORE = 0.6
+
+
+def _rectangle(centre: np.ndarray, yaw: float, half_x: float, half_y: float) -> np.ndarray:
+    """(4, 2) corners of a rectangle in the plane, its x half-extent along ``yaw``."""
+    axis = np.array([math.cos(yaw), math.sin(yaw)])
+    normal = np.array([-axis[1], axis[0]])
+    return np.array([centre + sx * half_x * axis + sy * half_y * normal for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
+
+
+def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two convex quadrilaterals (corners in order) overlap (separating axes)."""
+    for corners in (a, b):
+        for k in range(4):
+            edge = corners[(k + 1) % 4] - corners[k]
+            axis = np.array([-edge[1], edge[0]])
+            pa, pb = a @ axis, b @ axis
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
 
 
 class Demonstrator:

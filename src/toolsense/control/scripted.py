@@ -193,6 +193,12 @@ class SlideSettings:
     tip_margin: float = 0.006
     # deg between the directions of the slides tried one after the other under one block
     rank_spread_deg: float = 45.0
+    # m of lost room worth a blade that would come down on another block's core (0: not looked at):
+    # with two blocks, the blade lined up for one may land on the other and be wrenched out of the
+    # hand (bread at 2 blocks, seed 1). Measured over the three trained blocks at 2 blocks, 5 seeds
+    # (``--amounts 2 --slide '{"landing_cost": C}'``): 9 of 15 served at 1.0 against 13 at 0 (the
+    # slides that keep clear of the other block serve worse), so it stays 0.
+    landing_cost: float = 0.0
     yaw_cost: float = 0.0005  # m of lost room behind the block worth one radian of turning away from +y
     # m of lost room worth one radian between the slide and the pot's radius through the block
     # (pushed off its radius, a block against the round wall may slide along it; docs/demonstrations.md)
