@@ -131,8 +131,9 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     length, width = TURNER_BLADE
     sx, sy, _ = kitchen.ingredient.block_size
     yaws = [yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{index}").id]) for index in range(len(positions))]
-    cores = [_rectangle(positions[index, :2], yaws[index], LANDING_CORE * sx / 2, LANDING_CORE * sy / 2)
-             for index in range(len(positions))]
+    # where the blade must not come down, only looked at when a landing there costs something
+    cores = ([_rectangle(positions[index, :2], yaws[index], LANDING_CORE * sx / 2, LANDING_CORE * sy / 2)
+              for index in range(len(positions))] if slide.landing_cost > 0 and len(positions) > 1 else None)
     candidates: list[tuple[float, int, float, float, float, np.ndarray]] = []
     for body_index in on_bottom:
         offset = positions[body_index, :2] - centre
@@ -154,12 +155,13 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
             score = ((heel - wanted_heel) + 2.0 * short_of_centre + slide.yaw_cost * abs(yaw)
                      + slide.radial_cost * off_radius + slide.extent_cost * 2.0 * half_extent)
             start_heel = -reach if slide.from_wall else heel
-            if slide.landing_cost > 0 and len(positions) > 1:
-                blade = _rectangle(centre + offset + direction * (start_heel + length / 2 - along), yaw + math.pi / 2,
+            perpendicular = offset - along * direction  # from the pot's centre to the slide's line
+            if cores is not None:
+                blade = _rectangle(centre + perpendicular + direction * (start_heel + length / 2), yaw + math.pi / 2,
                                    length / 2, width / 2)
-                if any(_overlap(blade, cores[other]) for other in range(len(positions)) if other != body_index):
+                if any(_overlap(blade, core) for other, core in enumerate(cores) if other != body_index):
                     score += slide.landing_cost
-            candidates.append((score, int(body_index), yaw, start_heel, reach - 0.004, offset - along * direction))
+            candidates.append((score, int(body_index), yaw, start_heel, reach - 0.004, perpendicular))
     if not candidates:
         raise IKError("no block lies on the pot's bottom where a turner could slide under it")
     candidates.sort(key=lambda candidate: candidate[0])
