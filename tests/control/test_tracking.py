@@ -89,6 +89,35 @@ def test_a_recovery_command_depends_only_on_the_deviation_it_answers(kitchen):
         kitchen.step(sent)
 
 
+def test_a_plan_replaced_midway_is_followed_with_the_drift_still_rejected(kitchen):
+    """From the step a replanner answers, the commands are the new plan's, and the disturbance
+    the follower had estimated carries over: the arm does not jump when the plan changes."""
+    actions = _motion(kitchen)
+    at = 40
+    rest = np.repeat(actions[at - 1:at], len(actions) - at, axis=0)  # hold still from there on
+    rest[:, 0] += np.linspace(0.0, 0.1, len(rest))  # ... but turn the base slowly
+    asked = []
+
+    def replanner(kitchen_, step, planned):
+        asked.append(step)
+        assert planned.shape == actions.shape
+        return rest if step == at else None
+
+    offsets = np.zeros_like(actions)
+    offsets[:, :6] = 0.02
+    follower = PlanFollower(kitchen, actions, ROBUST, offsets, replanner)
+    deviations = []
+    for step in range(at + 30):
+        command, sent = follower(step)
+        if step >= at:
+            assert np.allclose(command[6:], rest[step - at, 6:])
+            deviations.append(np.abs(kitchen.arm_angles - follower.expected[step - 1]).max())
+        kitchen.step(sent)
+    assert asked == list(range(at + 30)) and follower.replanned_at == [at]
+    assert np.array_equal(follower.plan[at:], rest) and np.array_equal(follower.plan[:at], actions[:at])
+    assert max(deviations) < 0.002, np.round(deviations, 4)
+
+
 def test_settings_out_of_range_are_refused():
     with pytest.raises(ValueError, match="tracking.rejection"):
         TrackingSettings(rejection=1.5)

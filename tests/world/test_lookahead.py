@@ -4,6 +4,7 @@ what happens next."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from toolsense.world import Kitchen
 
@@ -30,4 +31,29 @@ def test_lookahead_shows_the_future_and_leaves_the_present_untouched(catalogue, 
     assert kitchen.steps == 10
     # what the look-ahead showed is what then happened
     np.testing.assert_allclose(seen, kitchen.ingredient_positions(), atol=1e-9)
+    kitchen.close()
+
+
+def test_a_function_of_the_step_is_looked_ahead_as_its_actions_would_be(catalogue, tiny):
+    """A controller that answers the kitchen as it is (a function of the step) is foreseen exactly
+    as the list of the actions it gives; it needs to say how many steps it runs."""
+    kitchen = Kitchen(catalogue["rice"], 300, tiny.replace(render=False))
+    kitchen.reset(4)
+    kitchen.stir(5)
+    actions = [kitchen.stir_action(t) for t in range(5, 10)]
+    asked: list[int] = []
+
+    def controller(step: int) -> np.ndarray:
+        asked.append(step)
+        return actions[step]
+
+    with kitchen.lookahead(actions) as ahead:
+        listed = ahead.ingredient_positions()
+    with kitchen.lookahead(controller, steps=len(actions)) as ahead:
+        stepped = ahead.ingredient_positions()
+    np.testing.assert_array_equal(stepped, listed)
+    assert asked == list(range(len(actions))) and kitchen.steps == 5
+    with pytest.raises(ValueError, match="number of steps"):
+        with kitchen.lookahead(controller):
+            pass
     kitchen.close()

@@ -26,6 +26,7 @@ observed deviation, the injected noise averages out of it while the correction s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -100,15 +101,23 @@ def expected_arm_path(kitchen: Kitchen, plan: np.ndarray) -> np.ndarray:
     return np.array(path)
 
 
+# Given the kitchen as it is, the motion step about to be commanded and the plan as it stands
+# (every step's row), the rest of the plan from that step on, re-planned (rows of 8), or None to
+# go on with the plan as it is.
+Replanner = Callable[[Kitchen, int, np.ndarray], "np.ndarray | None"]
+
+
 class PlanFollower:
     """Executes ``plan`` (steps, 8) step by step, corrected against the measured deviation.
 
     ``offsets`` (steps, 8), optional, are added to every command before it is sent: the
     perturbation the follower does not know about and has to see in the arm's angles.
+    ``replanner``, optional, is asked before every step whether the rest of the plan should change;
+    its answer replaces the plan from that step on (`replan`).
     """
 
     def __init__(self, kitchen: Kitchen, plan: np.ndarray, settings: TrackingSettings = BLIND,
-                 offsets: np.ndarray | None = None) -> None:
+                 offsets: np.ndarray | None = None, replanner: Replanner | None = None) -> None:
         self.kitchen = kitchen
         self.plan = np.asarray(plan, dtype=float)
         self.settings = settings
@@ -120,12 +129,35 @@ class PlanFollower:
         # what the follower added to the plan's last commands, the latest first
         self._corrections = np.zeros((len(self._impulse), 6))
         self._disturbance = np.zeros(6)  # the last estimate of what moved the arm off its path
+        self.replanner = replanner
+        self.replanned_at: list[int] = []  # the steps from which the plan was replaced
 
     def __len__(self) -> int:
         return len(self.plan)
 
+    def replan(self, step: int, rest: np.ndarray) -> None:
+        """Replace the plan from ``step`` on with ``rest`` (padded by holding its last row, or cut).
+
+        The arm's expected path from here is the new rest simulated ahead from the kitchen as it
+        is: the follower has been cancelling the disturbance, so the arm stands about where the
+        unperturbed plan would have it, and the disturbance estimate and the corrections already
+        sent carry over (a fresh follower would take the whole drift for a sudden deviation).
+        """
+        rest = np.asarray(rest, dtype=float)
+        left = len(self.plan) - step
+        if len(rest) < left:
+            rest = np.concatenate([rest, np.repeat(rest[-1:], left - len(rest), axis=0)])
+        self.plan = np.concatenate([self.plan[:step], rest[:left]])
+        if self.expected is not None:
+            self.expected = np.concatenate([self.expected[:step], expected_arm_path(self.kitchen, self.plan[step:])])
+        self.replanned_at.append(step)
+
     def __call__(self, step: int) -> tuple[np.ndarray, np.ndarray]:
         """(the follower's command, the command sent) for ``step``, from the arm as it is now."""
+        if self.replanner is not None:
+            rest = self.replanner(self.kitchen, step, self.plan)
+            if rest is not None:
+                self.replan(step, rest)
         command = self.plan[step].copy()
         if self.expected is not None and step > 0:
             s = self.settings
@@ -141,5 +173,5 @@ class PlanFollower:
         return command, command + self.offsets[step]
 
 
-__all__ = ["BLIND", "PlanFollower", "RECOVERY", "ROBUST", "TrackingSettings", "expected_arm_path",
+__all__ = ["BLIND", "PlanFollower", "RECOVERY", "ROBUST", "Replanner", "TrackingSettings", "expected_arm_path",
            "smooth_joint_error"]

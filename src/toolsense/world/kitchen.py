@@ -166,28 +166,33 @@ class Kitchen:
         mujoco.mj_forward(self.model, self.data)
 
     @contextmanager
-    def lookahead(self, actions: np.ndarray,
-                  on_step: Callable[["Kitchen"], None] | None = None) -> Iterator["Kitchen"]:
+    def lookahead(self, actions: np.ndarray | Callable[[int], np.ndarray],
+                  on_step: Callable[["Kitchen"], None] | None = None, steps: int | None = None) -> Iterator["Kitchen"]:
         """Inside the block, the kitchen as it will be after ``actions``; afterwards, as it was.
 
         For a planner that must aim at where things will lie when it gets there (a block still
         rolling after the stirring), or know where its plan will put the arm, as a person watching
-        the pot would; ``on_step`` sees the kitchen after each action. Nothing is rendered or
+        the pot would; ``on_step`` sees the kitchen after each action. ``actions`` may instead be
+        a function of the step giving that step's action from the kitchen as it is then (a
+        controller that corrects what it sees), run for ``steps`` steps. Nothing is rendered or
         sensed; the simulation after the block is exactly the one without it (same state, same
         command, same counters).
         """
+        if callable(actions) and steps is None:
+            raise ValueError("lookahead: a function of the step needs the number of steps to run")
         state = self.full_state()
-        command, steps, timings = self._command.copy(), self.steps, dataclasses.replace(self.timings)
+        command, counted, timings = self._command.copy(), self.steps, dataclasses.replace(self.timings)
         warnings = [(w.lastinfo, w.number) for w in self.data.warning]
         try:
-            for action in np.asarray(actions, dtype=float):
-                self._move_to(action)
+            rows = range(steps) if callable(actions) else np.asarray(actions, dtype=float)
+            for row in rows:
+                self._move_to(np.asarray(actions(row), dtype=float) if callable(actions) else row)
                 if on_step is not None:
                     on_step(self)
             yield self
         finally:
             self.restore(state, command)
-            self.steps, self.timings = steps, timings
+            self.steps, self.timings = counted, timings
             for warning, (lastinfo, number) in zip(self.data.warning, warnings):
                 warning.lastinfo, warning.number = lastinfo, number
 
