@@ -1,7 +1,7 @@
 """Success of the scripted demonstrator and its wrong variants over the ingredient catalogue.
 
 Run by hand:  python benchmarks/demo_success.py [--seeds 3] [--variants correct,wrong_tool,...]
-              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01] [--tracking '{"rejection": 1, "trend": 1}'] [--rehearsals 4]
+              [--ingredients rice,milk] [--amounts catalogue] [--preset quick] [--workers 2] [--joint-error 0.01] [--tracking '{"rejection": 1, "trend": 1}'] [--rehearsals 4] [--rehearsal-error 0.01]
               [--layout '{"pot_radius": 0.075}'] [--scoop '{"start": -0.03, "end": 0.03}']
               [--slide '{"yaw_range_deg": [-45, 45]}'] [--world '{"wrist_spring": 300}']
 
@@ -25,7 +25,11 @@ the catalogue's ranges per kind (thin slices and soft grippy blocks among them) 
 600 ml or 1 block: whether the demonstrator's rules follow from the physics.
 ``--rehearsals N`` lets the correct demonstrator rehearse up to N plans (each simulated ahead
 under the judge, ``Demonstrator.plan``) and act on the first that serves: how often some plan of
-its repertoire serves a world, against how often its first does.
+its repertoire serves a world, against how often its first does; ``--rehearsal-error RAD`` rehearses
+each plan twice more under drawn joint errors of that size (not the trial's), corrected as the
+trial will be, and keeps the plan that served the most: a plan a perturbation does not undo. ``--slide '{"retries": 1}'`` lets
+the turner slide again where its slide got under no block (``SlideSettings.retries``); the rows
+say which trials did and the summary how many of them served.
 ``--layout``, ``--scoop``, ``--slide`` and ``--world`` override the kitchen's layout, the ladle's
 scoop, the turner's slide and the world's settings over the preset (JSON, as in
 ``ladle_scoop.py``): what the kitchen's proportions, the robot and the demonstrator's habits do
@@ -57,17 +61,18 @@ from overrides import layout_from, scoop_settings, slide_settings, world_from  #
 
 def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0,
               scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
-              tracking: TrackingSettings = BLIND, rehearsals: int = 1) -> dict:
+              tracking: TrackingSettings = BLIND, rehearsals: int = 1, rehearsal_error: float = 0.0) -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import demonstration_trial
 
     offsets = smooth_joint_error(joint_error, kitchen.config.motion_steps, seed) if joint_error > 0 else None
     record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000),
                                           scoop=scoop, slide=slide, offsets=offsets, tracking=tracking,
-                                          rehearsals=rehearsals)
+                                          rehearsals=rehearsals, rehearsal_error=rehearsal_error)
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
             "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
-            "failure": record.failure, "rehearsals": choices.rehearsals if choices else 0}
+            "failure": record.failure, "rehearsals": choices.rehearsals if choices else 0,
+            "retries": choices.slide_retries if choices else 0}
 
 
 def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
@@ -81,7 +86,7 @@ def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
 
 def _job(args: tuple) -> list[dict]:
     (ingredient, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text, tracking,
-     rehearsals) = args
+     rehearsals, rehearsal_error) = args
     name = ingredient.name
     kitchen = Kitchen(ingredient, amount, world_from(preset, world_text).replace(render=False),
                       layout_from(layout_text))
@@ -91,7 +96,7 @@ def _job(args: tuple) -> list[dict]:
     for variant in variants:
         for seed in seeds:
             try:
-                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide, tracking, rehearsals)
+                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide, tracking, rehearsals, rehearsal_error)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
@@ -123,6 +128,8 @@ def main() -> None:
     parser.add_argument("--world", default="{}", help="WorldConfig fields as JSON over the preset (wrist_spring)")
     parser.add_argument("--rehearsals", type=int, default=1, help="plans the correct demonstrator may rehearse "
                         "(simulated ahead under the judge) before it acts; 1: it acts on its first plan")
+    parser.add_argument("--rehearsal-error", type=float, default=0.0, help="rad: each plan is also rehearsed "
+                        "twice under a drawn smooth joint error this size, corrected with --tracking")
     parser.add_argument("--heavy-g", type=float, default=90.0,
                         help="g: the weak grip's success is also counted on the expected loads this heavy and more")
     args = parser.parse_args()
@@ -151,7 +158,8 @@ def main() -> None:
             amounts = [float(a) for a in args.amounts.split(",") if a] or default
         for amount in amounts:
             jobs.append((ingredient, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
-                         args.layout, args.scoop, args.slide, args.world, tracking, args.rehearsals))
+                         args.layout, args.scoop, args.slide, args.world, tracking, args.rehearsals,
+                         args.rehearsal_error))
     start = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
@@ -162,7 +170,8 @@ def main() -> None:
                 print(f"{r['ingredient']:>13} {r['amount']:>5g} {r['variant']:>10} seed {r['seed']}: "
                       f"{'OK  ' if r['success'] else 'fail'} held {str(r['held']):>7} grip {r['grip']:5.1f} "
                       f"picked {r['picked']:6.1f} bowl {r['bowl']:6.1f} spilled {r['spilled']:5.1f}"
-                      f"{'' if args.rehearsals == 1 else ' plans ' + str(r.get('rehearsals', 0))}{extra}", flush=True)
+                      f"{'' if args.rehearsals == 1 else ' plans ' + str(r.get('rehearsals', 0))}"
+                      f"{' slid again ' + str(r['retries']) if r.get('retries') else ''}{extra}", flush=True)
     print(f"\nsuccess per ingredient and variant ({time.perf_counter() - start:.0f} s):")
     print(f"{'ingredient':>13} " + " ".join(f"{v:>11}" for v in variants))
     for name in names:
@@ -179,6 +188,9 @@ def main() -> None:
         kinds = sorted({r["kind"] for r in sel})
         print("  per kind: " + ", ".join(f"{k} {sum(r['success'] for r in sel if r['kind'] == k)}/"
                                           f"{sum(1 for r in sel if r['kind'] == k)}" for k in kinds))
+        again = [r for r in sel if r.get("retries")]
+        if again:
+            print(f"  slid again in {len(again)} trials, {sum(r['success'] for r in again)} of them served")
     if "weak_grip" in variants:
         print(heavy_load_line(rows, "weak_grip", args.heavy_g))
 

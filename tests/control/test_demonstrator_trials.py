@@ -9,13 +9,16 @@ property's doing, not a broken world.
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import toolsense  # noqa: F401
 from toolsense.control.demonstrator import Demonstrator, demonstration_trial
-from toolsense.control.tracking import ROBUST
+from toolsense.control.scripted import SlideSettings
+from toolsense.control.tracking import BLIND, ROBUST, PlanFollower, smooth_joint_error
 from toolsense.world import ENV_ID, Kitchen, default_catalogue, world_preset
 from toolsense.world.judge import StageRecord, TrialMonitor
 from toolsense.world.truth import KitchenTruth
@@ -98,6 +101,65 @@ def test_a_rehearsing_demonstrator_acts_on_the_first_plan_that_serves(catalogue,
     assert Demonstrator(np.random.default_rng(1), "wrong_tool", rehearsals=3).plan(kitchen)[1].rehearsals == 0
     with pytest.raises(ValueError, match="rehearsals"):
         Demonstrator(np.random.default_rng(1), rehearsals=0)
+    kitchen.close()
+
+
+def test_a_rehearsal_under_a_joint_error_foresees_the_corrected_execution_exactly(catalogue, world):
+    kitchen = Kitchen(catalogue["bacon"], 1, world)
+    kitchen.perception_part(SEED)
+    actions, _ = Demonstrator(np.random.default_rng(SEED)).plan(kitchen)
+    offsets = smooth_joint_error(0.025, len(actions), 7)
+    before = kitchen.full_state()
+    foreseen = Demonstrator.rehearse(kitchen, actions, offsets, ROBUST)
+    assert np.array_equal(kitchen.full_state(), before)
+    monitor = TrialMonitor(KitchenTruth(kitchen))
+    follower = PlanFollower(kitchen, actions, ROBUST, offsets)
+    for step in range(len(follower)):
+        kitchen.step(follower(step)[1])
+        monitor.observe()
+    assert monitor.verdict() == foreseen
+    kitchen.close()
+
+
+def test_rehearsed_under_joint_error_the_plan_that_serves_every_rehearsal_is_shown(catalogue, world, monkeypatch):
+    """Each plan is rehearsed clean and under ``rehearsal_draws`` drawn errors; the first that
+    serves them all is shown, else the one that served the most (the verdicts here are scripted,
+    so that the rule, not this world's physics, is what is checked)."""
+    kitchen = Kitchen(catalogue["bacon"], 1, world)
+    kitchen.perception_part(SEED)
+    plain = Demonstrator(np.random.default_rng(SEED)).plan(kitchen)[1]
+    verdict = Demonstrator.rehearse(kitchen, Demonstrator(np.random.default_rng(SEED)).plan(kitchen)[0])
+    for verdicts, shown, served in (([True, False, True, True, True, True], 1, 3),  # the second plan serves all three
+                                    ([False, True, False, True, True, False, False, False, False], 1, 2)):
+        rehearsed: list[tuple[np.ndarray, bool]] = []
+
+        def rehearse(kitchen_, actions, offsets=None, tracking=BLIND):
+            rehearsed.append((actions, offsets is not None and tracking == ROBUST))
+            return dataclasses.replace(verdict, pouring=verdicts[len(rehearsed) - 1])
+
+        monkeypatch.setattr(Demonstrator, "rehearse", staticmethod(rehearse))
+        demonstrator = Demonstrator(np.random.default_rng(SEED), rehearsals=3, rehearsal_error=0.01, tracking=ROBUST)
+        actions, choices = demonstrator.plan(kitchen)
+        monkeypatch.undo()
+        assert [robust for _, robust in rehearsed[:3]] == [False, True, True]
+        assert np.array_equal(actions, rehearsed[3 * shown][0]) and choices.rehearsals_served == served
+        assert (choices.approach_x, choices.yaw_deg) != (plain.approach_x, plain.yaw_deg)  # not the first plan
+    with pytest.raises(ValueError, match="rehearsal_error"):
+        Demonstrator(np.random.default_rng(SEED), rehearsal_error=-0.01)
+    kitchen.close()
+
+
+def test_a_slide_that_got_under_no_block_is_tried_again(catalogue, world):
+    """Corn at 1 block, seed 1: the first slide leaves the block in the pot; with a retry the
+    demonstrator sees that as the lift begins, slides again where the block lies now and serves."""
+    kitchen = Kitchen(catalogue["corn"], 1, world)
+    plain, choices = demonstration_trial(kitchen, 1)
+    assert not plain.success and plain.failure.startswith("picking_up") and choices.slide_check_step is None
+    records = [demonstration_trial(kitchen, 1, slide=SlideSettings(retries=1)) for _ in range(2)]
+    (record, retried), (again, _) = records
+    assert record.success and retried.slide_retries == 1, record.failure
+    assert retried.slide_check_step is not None and record.pot_exits >= 1
+    assert again == record  # deterministic, the retry included
     kitchen.close()
 
 

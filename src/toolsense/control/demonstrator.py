@@ -44,7 +44,7 @@ from ..world.tools import LEVEL_TILT, TURNER_BLADE
 from ..world.truth import LOCATIONS, KitchenTruth
 from .scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, ladle_second_pass,
                        pick_from_rack, plan, pose_with_lowest_at, segment_steps, turn_in_place)
-from .tracking import BLIND, PlanFollower, TrackingSettings, smooth_joint_error
+from .tracking import BLIND, PlanFollower, Replanner, TrackingSettings, smooth_joint_error
 
 VARIANTS = ("correct", "wrong_tool", "weak_grip", "wrong_tilt")
 
@@ -84,6 +84,13 @@ class DemoChoices:
     second_pass_x: float | None = None  # ladle: world x of the second pass's lane, None: one pass
     rehearsals: int = 0  # plans rehearsed (0: none); the one shown is the first that served, else the first
     rehearsal_served: bool | None = None  # whether its rehearsal served (None: not rehearsed)
+    # with ``rehearsal_error``: how many of the shown plan's rehearsals served, the clean one and
+    # those under drawn joint errors (None: rehearsed clean only, or not at all)
+    rehearsals_served: int | None = None
+    # turner on a block with ``SlideSettings.retries``: the motion step at which the tipped-up blade
+    # is looked at (None: it is not), and how many slides were tried again (filled in after the trial)
+    slide_check_step: int | None = None
+    slide_retries: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"policy": "scripted demonstrator", **asdict(self)}
@@ -102,6 +109,21 @@ def grip_for(kitchen: Kitchen) -> float:
     load = expected_load_g(kitchen) / 1000.0
     grip = GRIP_BASE + GRIP_PER_KG * load + GRIP_PER_FRICTION * kitchen.ingredient.friction
     return float(min(grip, kitchen.config.max_grip_force))
+
+
+def slide_missed(kitchen: Kitchen, lift: np.ndarray) -> bool:
+    """Whether the turner's slide, its blade tipped up in the pot, got under no block: lifting it
+    (``lift``, the plan's next commands, foreseen with `Kitchen.lookahead`) leaves every block in
+    the pot. The cook's feel for the weight as the lift begins: a block the blade got only half
+    under comes up a little and falls back; one that comes out on the blade, or is thrown out of
+    the pot (into the bowl, or onto the table), is not slid under again, nor is anything slid
+    under with a turner no longer in the hand."""
+    in_pot = LOCATIONS.index("pot")
+    truth = KitchenTruth(kitchen)
+    if truth.held_tool() != "turner":
+        return False
+    with kitchen.lookahead(lift):
+        return bool(np.all(truth.classify_ingredient() == in_pot))
 
 
 def slide_direction(yaw: float) -> np.ndarray:
@@ -180,6 +202,12 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     return target, start, end, yaw
 
 
+# The turner's motion on a block (``Demonstrator.segments``) begins with these segments: over the
+# pot lined up, blade down, slide under the block; the motion of every tool ends with these: the
+# tool tipped back up over the bowl in two turns of three, then above home and home.
+SLIDE_SEGMENTS = 3
+AFTER_POUR = 8
+
 # The part of another block's footprint the blade must not come down on (``SlideSettings.landing_cost``):
 # its core, since a thin blade lands harmlessly on a rounded or soft block's edge, or slides under it.
 LANDING_CORE = 0.6
@@ -209,16 +237,24 @@ class Demonstrator:
 
     def __init__(self, rng: np.random.Generator, variant: str = "correct",
                  scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
-                 rehearsals: int = 1) -> None:
+                 rehearsals: int = 1, rehearsal_error: float = 0.0, rehearsal_draws: int = 2,
+                 tracking: TrackingSettings = BLIND) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"unknown demonstrator variant {variant!r}; known: {', '.join(VARIANTS)}")
         if not (isinstance(rehearsals, int) and rehearsals >= 1):
             raise ValueError(f"rehearsals: must be a whole number of at least 1, got {rehearsals!r}")
+        if not (np.isfinite(rehearsal_error) and rehearsal_error >= 0.0):
+            raise ValueError(f"rehearsal_error: must be a finite number of rad >= 0, got {rehearsal_error!r}")
+        if not (isinstance(rehearsal_draws, int) and rehearsal_draws >= 1):
+            raise ValueError(f"rehearsal_draws: must be a whole number of at least 1, got {rehearsal_draws!r}")
         self.rng = rng
         self.variant = variant
         self.scoop = scoop
         self.slide = slide
         self.rehearsals = rehearsals
+        self.rehearsal_error = rehearsal_error
+        self.rehearsal_draws = rehearsal_draws
+        self.tracking = tracking
         self._ik: dict[Any, ArmIK] = {}
 
     def ik(self, kitchen: Kitchen) -> ArmIK:
@@ -277,7 +313,8 @@ class Demonstrator:
     # --- motion -----------------------------------------------------------------------------
 
     def segments(self, kitchen: Kitchen, c: DemoChoices) -> list[Segment]:
-        """The motion after the tool is off the rack: pick up, carry, pour, come home."""
+        """The motion after the tool is off the rack: pick up, carry, pour, come home (the last
+        ``AFTER_POUR`` segments tip the tool back and bring it home)."""
         lay = kitchen.layout
         tool, g, s = c.tool, c.grip, c.speed
         level = LEVEL_TILT[tool]
@@ -355,31 +392,52 @@ class Demonstrator:
         the world's own model in its head, a privileged teacher: the motion of each plan is
         unchanged, only which of them is shown. The wrong variants never rehearse (they must
         fail as their choice makes them).
+
+        With ``rehearsal_error`` above 0 (rad) each plan is rehearsed ``rehearsal_draws`` more
+        times, executed under a smooth joint error of that size (a fresh draw each time, not the
+        one the trial will have) and corrected with ``tracking``, as the demonstrator will execute
+        it: a plan that serves only when executed exactly is a plan a perturbation undoes (a
+        slide under a block can fail at 2 mrad). The demonstrator acts on the first plan that
+        serves every rehearsal, else on the one that served the most (the earliest of those).
         """
         if self.rehearsals == 1 or self.variant != "correct":
             return self._plan(kitchen, attempts)
-        first: tuple[np.ndarray, DemoChoices] | None = None
+        best: tuple[int, np.ndarray, DemoChoices] | None = None
+        runs = 1 + (self.rehearsal_draws if self.rehearsal_error > 0 else 0)
         for rehearsal in range(self.rehearsals):
             try:
                 actions, choices = self._plan(kitchen, attempts, alternative=rehearsal)
             except IKError:
-                if first is None and rehearsal == self.rehearsals - 1:
+                if best is None and rehearsal == self.rehearsals - 1:
                     raise
                 continue
             served = self.rehearse(kitchen, actions).success
-            choices = dataclasses.replace(choices, rehearsals=rehearsal + 1, rehearsal_served=served)
-            if served:
+            score = served + sum(self.rehearse(kitchen, actions, self._drawn_error(len(actions)), self.tracking).success
+                                 for _ in range(runs - 1))
+            choices = dataclasses.replace(choices, rehearsals=rehearsal + 1, rehearsal_served=served,
+                                          rehearsals_served=score if runs > 1 else None)
+            if score == runs:
                 return actions, choices
-            if first is None:
-                first = actions, choices
-        assert first is not None
-        return first[0], dataclasses.replace(first[1], rehearsals=self.rehearsals)
+            if best is None or score > best[0]:
+                best = score, actions, choices
+        assert best is not None
+        return best[1], dataclasses.replace(best[2], rehearsals=self.rehearsals)
+
+    def _drawn_error(self, steps: int) -> np.ndarray:
+        return smooth_joint_error(self.rehearsal_error, steps, int(self.rng.integers(2**31)))
 
     @staticmethod
-    def rehearse(kitchen: Kitchen, actions: np.ndarray) -> StageRecord:
-        """The judge's verdict on ``actions`` simulated ahead from the kitchen as it is (left as it is)."""
+    def rehearse(kitchen: Kitchen, actions: np.ndarray, offsets: np.ndarray | None = None,
+                 tracking: TrackingSettings = BLIND) -> StageRecord:
+        """The judge's verdict on ``actions`` simulated ahead from the kitchen as it is (left as it
+        is), executed as they are, or with ``offsets`` added to every command and ``tracking``'s
+        corrections (`PlanFollower`)."""
         monitor = TrialMonitor(KitchenTruth(kitchen))
-        with kitchen.lookahead(actions, on_step=lambda _: monitor.observe()):
+        if offsets is None and not tracking.active:
+            with kitchen.lookahead(actions, on_step=lambda _: monitor.observe()):
+                return monitor.verdict()
+        follower = PlanFollower(kitchen, actions, tracking, offsets)
+        with kitchen.lookahead(lambda step: follower(step)[1], on_step=lambda _: monitor.observe(), steps=len(follower)):
             return monitor.verdict()
 
     def _plan(self, kitchen: Kitchen, attempts: int, alternative: int = 0) -> tuple[np.ndarray, DemoChoices]:
@@ -411,8 +469,91 @@ class Demonstrator:
             with kitchen.lookahead(rack):  # a block may still be rolling: aim where it lies then
                 choices = self._aim_slide(kitchen, choices, rank=attempt, alternative=alternative)
         last = rack[-1]
-        rest = plan(self.ik(kitchen), last[:6], last[6], last[7], self.segments(kitchen, choices), hz)
+        segments = self.segments(kitchen, choices)
+        rest = plan(self.ik(kitchen), last[:6], last[6], last[7], segments, hz)
+        if self._retries_slide(kitchen, choices):
+            choices = dataclasses.replace(choices, slide_check_step=len(rack) + self._steps_to_check(segments, hz))
         return np.concatenate([rack, rest]), choices
+
+    # --- trying a slide again -----------------------------------------------------------------
+
+    def _retries_slide(self, kitchen: Kitchen, choices: DemoChoices) -> bool:
+        return (self.slide.retries > 0 and choices.variant == "correct" and choices.tool == "turner"
+                and kitchen.ingredient.kind is Kind.BLOCK)
+
+    @staticmethod
+    def _steps_to_check(segments: list[Segment], hz: float, before: int = 0) -> int:
+        """Steps until the blade has tipped up in the pot under the block: ``before`` segments,
+        then the slide's and the tip up."""
+        return sum(segment_steps(segment, hz) for segment in segments[:before + SLIDE_SEGMENTS + 1])
+
+    def slide_replanner(self, choices: DemoChoices | None,
+                        on_retry: Callable[[int], None] | None = None) -> Replanner | None:
+        """For a `PlanFollower`: at ``choices.slide_check_step`` look at the blade; no block on it,
+        slide again (`retry_slide`), up to ``SlideSettings.retries`` times, telling ``on_retry``
+        how many so far. None where nothing is looked at (another tool, variant or kind, or
+        retries off)."""
+        if choices is None or choices.slide_check_step is None:
+            return None
+        state = {"choices": choices, "check": choices.slide_check_step, "left": self.slide.retries}
+
+        def replanner(kitchen: Kitchen, step: int, planned: np.ndarray) -> np.ndarray | None:
+            if step != state["check"] or state["left"] == 0:
+                return None
+            lift = segment_steps(self.segments(kitchen, state["choices"])[SLIDE_SEGMENTS + 1], kitchen.config.control_hz)
+            if not slide_missed(kitchen, planned[step:step + lift]):
+                return None
+            retry = self.retry_slide(kitchen, state["choices"], planned[step - 1], kitchen.config.motion_steps - step)
+            if retry is None:
+                return None
+            rest, state["choices"], to_check = retry
+            state["check"], state["left"] = step + to_check, state["left"] - 1
+            if on_retry is not None:
+                on_retry(self.slide.retries - state["left"])
+            return rest
+
+        return replanner
+
+    def retry_slide(self, kitchen: Kitchen, choices: DemoChoices, last: np.ndarray,
+                    steps_left: int) -> tuple[np.ndarray, DemoChoices, int] | None:
+        """The rest of the motion after a slide that got under no block: the blade straight up out
+        of the blocks' way, a new slide aimed at where they lie now (the turner comes down onto it
+        from above the pot) and the motion after it, from the plan's last command ``last``, within
+        ``steps_left`` steps.
+
+        Everything that moves a load keeps the plan's tempo (quickened, a lift or a turn throws
+        the block off the blade); the way to the new slide and the slide itself are quickened as
+        far as needed, no further than ``retry_min_speed``, for the pour to be over by the episode's
+        end, and the tipping back and the way home are cut where the episode ends.
+
+        Returns (actions, choices of the new slide, steps until its blade is looked at), or None
+        when no slide fits (out of the arm's reach, or the retry would have to be quicker).
+        """
+        hz = kitchen.config.control_hz
+        lay = kitchen.layout
+        ik = self.ik(kitchen)
+        here = ik.forward(last[:6])
+        up = Segment(1.0 * choices.speed, Pose(here.position + np.array([0.0, 0.0, lay.pot_height + 0.02]),
+                                               here.rotation), 0.0, choices.grip)  # the blade over the rim
+        for rank in range(3):
+            try:
+                aimed = self._aim_slide(kitchen, choices, rank)
+            except IKError:
+                return None  # no block lies where a turner could slide under it
+            segments = [up] + self.segments(kitchen, aimed)
+            approach = sum(segment_steps(segment, hz) for segment in segments[:1 + SLIDE_SEGMENTS])
+            poured = sum(segment_steps(segment, hz) for segment in segments[:-AFTER_POUR])
+            quicken = min(1.0, (steps_left - 1 - (poured - approach)) / approach)
+            if quicken < self.slide.retry_min_speed:
+                return None
+            segments = [dataclasses.replace(segment, duration=segment.duration * quicken)
+                        for segment in segments[:1 + SLIDE_SEGMENTS]] + segments[1 + SLIDE_SEGMENTS:]
+            try:
+                actions = plan(ik, last[:6], last[6], last[7], segments, hz)
+            except IKError:
+                continue
+            return actions[:steps_left], aimed, self._steps_to_check(segments, hz, before=1)
+        return None
 
     def _with_second_pass(self, kitchen: Kitchen, actions: np.ndarray, choices: DemoChoices,
                           attempt: int) -> tuple[np.ndarray, DemoChoices]:
@@ -460,8 +601,8 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                         rng: np.random.Generator | None = None,
                         scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
                         offsets: np.ndarray | None = None, tracking: TrackingSettings = BLIND,
-                        on_step: Callable[[Observation], None] | None = None, rehearsals: int = 1
-                        ) -> tuple[StageRecord, DemoChoices | None]:
+                        on_step: Callable[[Observation], None] | None = None, rehearsals: int = 1,
+                        rehearsal_error: float = 0.0) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
     The fixed stirring, the gap, then the planned motion part; the natural variation draws from
@@ -469,7 +610,8 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     with ``slide``. ``offsets`` (steps, 8) are added to every command sent (how precisely a
     policy must follow the plan); ``tracking`` says how the demonstrator corrects what it sees
     of them (`toolsense.control.tracking`; blind by default). ``rehearsals``: how many plans the
-    demonstrator may rehearse before it acts (`Demonstrator.plan`).
+    demonstrator may rehearse before it acts, ``rehearsal_error`` the joint error it rehearses
+    them under too (`Demonstrator.plan`).
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     ``on_step`` is handed every observation, the stirring's once it is over, then each motion
     step's after the judge saw it (to keep what the trial sensed; it changes nothing in the trial).
@@ -479,47 +621,54 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
         for observation in stirring:
             on_step(observation)
     monitor = TrialMonitor(KitchenTruth(kitchen))
+    demonstrator = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant, scoop, slide,
+                                rehearsals, rehearsal_error, tracking=tracking)
     try:
-        actions, choices = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant,
-                                        scoop, slide, rehearsals).plan(kitchen)
+        actions, choices = demonstrator.plan(kitchen)
     except IKError as error:
         return dataclasses.replace(monitor.verdict(), failure=f"no plan: {error}"), None
-    follower = PlanFollower(kitchen, actions, tracking, offsets)
+    follower = PlanFollower(kitchen, actions, tracking, offsets, demonstrator.slide_replanner(choices))
     for step in range(len(follower)):
         observation = kitchen.step(follower(step)[1])
         monitor.observe()
         if on_step is not None:
             on_step(observation)
-    return monitor.verdict(), choices
+    return monitor.verdict(), dataclasses.replace(choices, slide_retries=len(follower.replanned_at))
 
 
 def demonstrator_planner(rng: np.random.Generator, variant: str = "correct", joint_error: float = 0.0,
                          tracking: TrackingSettings = BLIND,
                          slide: SlideSettings = SlideSettings(),
-                         rehearsals: int = 1) -> Callable[[Kitchen], tuple[Any, dict]]:
+                         rehearsals: int = 1, rehearsal_error: float = 0.0) -> Callable[[Kitchen], tuple[Any, dict]]:
     """A ``MotionPlanner`` for ``toolsense.data.recording``: kitchen -> (motion, choices dict).
 
     ``slide``: how the turner slides under a block (`SlideSettings`); ``rehearsals``: how many
-    plans it may rehearse before it acts (`Demonstrator.plan`).
+    plans it may rehearse before it acts, ``rehearsal_error`` the joint error it rehearses them
+    under too (`Demonstrator.plan`).
     ``joint_error`` > 0 (rad) perturbs every command sent by a smooth error of that size, seeded
     from ``rng``, and ``tracking`` is how the demonstrator answers it: a recovery demonstration
     (the recorded command is the demonstrator's, the perturbed one is recorded as executed).
     """
-    demonstrator = Demonstrator(rng, variant, slide=slide, rehearsals=rehearsals)
+    demonstrator = Demonstrator(rng, variant, slide=slide, rehearsals=rehearsals, rehearsal_error=rehearsal_error,
+                                tracking=tracking)
 
     def planner(kitchen: Kitchen) -> tuple[Any, dict]:
         actions, choices = demonstrator.plan(kitchen)
         description = choices.to_dict()
-        if joint_error <= 0.0 and not tracking.active:
+        # the retries are known only once the motion ran: record_episode describes the episode after it
+        replanner = demonstrator.slide_replanner(choices, lambda retries: description.update(slide_retries=retries))
+        if joint_error <= 0.0 and not tracking.active and replanner is None:
             return actions, description
-        seed = int(rng.integers(2**31))
-        offsets = smooth_joint_error(joint_error, len(actions), seed) if joint_error > 0.0 else None
-        description.update(joint_error=joint_error, joint_error_seed=seed, tracking=dataclasses.asdict(tracking))
-        return PlanFollower(kitchen, actions, tracking, offsets), description
+        offsets = None
+        if joint_error > 0.0 or tracking.active:
+            seed = int(rng.integers(2**31))
+            offsets = smooth_joint_error(joint_error, len(actions), seed) if joint_error > 0.0 else None
+            description.update(joint_error=joint_error, joint_error_seed=seed, tracking=dataclasses.asdict(tracking))
+        return PlanFollower(kitchen, actions, tracking, offsets, replanner), description
 
     return planner
 
 
 __all__ = ["DemoChoices", "Demonstrator", "VARIANTS", "block_slide", "demonstration_trial", "demonstrator_planner",
            "expected_load_g",
-           "grip_for", "slide_direction"]
+           "grip_for", "slide_direction", "slide_missed"]

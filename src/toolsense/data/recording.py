@@ -7,6 +7,8 @@ teleoperation replay or policy can be another. Instead of the actions it may ret
 ``MotionExecution``, which gives each step's command from the kitchen as it is then: what the
 demonstrator means to do (recorded as the episode's command) and what is sent (recorded as
 ``executed`` where the two differ: a demonstration perturbed on purpose, and its recovery).
+The description goes into the episode once the motion part has run, so an execution may add to
+it what only the motion shows (the demonstrator counts the slides it tried again).
 
 A planner that needs what the robot sensed while stirring (a learned policy searching its latent
 state) may have a ``watch_stirring(observation, command)`` method, and an execution that needs
