@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import toolsense  # noqa: F401
-from toolsense.control.demonstrator import Demonstrator, demonstration_trial
+from toolsense.control.demonstrator import Demonstrator, demonstration_trial, demonstrator_planner
+from toolsense.data.recording import record_episode
 from toolsense.control.scripted import SlideSettings
 from toolsense.control.tracking import BLIND, ROBUST, PlanFollower, smooth_joint_error
 from toolsense.world import ENV_ID, Kitchen, default_catalogue, world_preset
@@ -160,6 +161,10 @@ def test_a_slide_that_got_under_no_block_is_tried_again(catalogue, world):
     assert record.success and retried.slide_retries == 1, record.failure
     assert retried.slide_check_step is not None and record.pot_exits >= 1
     assert again == record  # deterministic, the retry included
+    # recorded as an episode, the same trial says in its meta how many slides were tried again
+    episode, recorded = record_episode(kitchen, 1, demonstrator_planner(np.random.default_rng(1),
+                                                                        slide=SlideSettings(retries=1)))
+    assert recorded == record and episode.meta.demonstrator["slide_retries"] == 1
     kitchen.close()
 
 
