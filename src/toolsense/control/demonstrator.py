@@ -83,6 +83,7 @@ class DemoChoices:
     first_catch_ml: float | None = None  # ladle: what the first pass was foreseen to catch, if looked at
     second_pass_x: float | None = None  # ladle: world x of the second pass's lane, None: one pass
     rehearsals: int = 0  # plans rehearsed (0: none); the one shown is the first that served, else the first
+    # (rehearsed under joint errors too: the first that served every rehearsal, else the one that served most)
     rehearsal_served: bool | None = None  # whether its rehearsal served (None: not rehearsed)
     # with ``rehearsal_error``: how many of the shown plan's rehearsals served, the clean one and
     # those under drawn joint errors (None: rehearsed clean only, or not at all)
@@ -489,10 +490,10 @@ class Demonstrator:
 
     def slide_replanner(self, choices: DemoChoices | None,
                         on_retry: Callable[[int], None] | None = None) -> Replanner | None:
-        """For a `PlanFollower`: at ``choices.slide_check_step`` look at the blade; no block on it,
-        slide again (`retry_slide`), up to ``SlideSettings.retries`` times, telling ``on_retry``
-        how many so far. None where nothing is looked at (another tool, variant or kind, or
-        retries off)."""
+        """For a `PlanFollower`: at ``choices.slide_check_step`` foresee the lift (`slide_missed`);
+        if it would bring no block out, slide again (`retry_slide`), up to ``SlideSettings.retries``
+        times, telling ``on_retry`` how many so far. None where nothing is looked at (another
+        tool, variant or kind, or retries off)."""
         if choices is None or choices.slide_check_step is None:
             return None
         state = {"choices": choices, "check": choices.slide_check_step, "left": self.slide.retries}

@@ -216,11 +216,11 @@ class SlideSettings:
     # radian it turns (then in steps of at most 30 deg).
     turn_back_seconds: float = 1.0
     turn_back_seconds_per_rad: float = 0.0
-    # How many times a slide that left no block on the blade is tried again (0: never): with the
-    # blade tipped up in the pot the demonstrator looks whether a block lies flat on it, and if
-    # none does it lifts the turner out of the way, aims a new slide at where the blocks lie now
-    # and slides again, the way there quickened for the pour to end within the episode (no
-    # quicker than ``retry_min_speed`` times the plan's tempo; a retry that cannot fit is not tried).
+    # How many times a slide that got under no block is tried again (0: never): with the blade
+    # tipped up in the pot the demonstrator foresees the lift, and if it would bring no block out
+    # it lifts the turner out of the blocks' way, aims a new slide at where they lie now and
+    # slides again, the way there quickened for the pour to end within the episode (no quicker
+    # than ``retry_min_speed`` times the plan's tempo; a retry that cannot fit is not tried).
     retries: int = 0
     retry_min_speed: float = 0.6
 
