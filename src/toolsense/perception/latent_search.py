@@ -5,7 +5,8 @@ Eq. 8 of the paper: with the weights frozen and the network run fully closed-loo
 over the active perception steps with respect to Cs(0) alone. Two modes:
 
 - ``paper``: plain gradient descent from Cs(0) = 0 for a fixed number of iterations (10,000 in the
-  paper; its step size is not given, so ``paper_learning_rate`` is our choice, a setting);
+  paper), by the paper's Eq. 7 with its learning rate eta = 0.0001 (``paper_learning_rate``, a
+  setting; the paper states eta with Eq. 6 and explores Cs(0) "by Eq. 7");
 - ``fast``: score every training sequence's learned Cs(0) in one batched forward pass, refine
   the best few together — with L-BFGS (strong-Wolfe line search; ``fast_optimizer``) until the
   loss changes by less than ``fast_tolerance`` of itself, or with Adam until the best loss stops
@@ -53,7 +54,10 @@ class SearchError(ToolsenseError, ValueError):
 class SearchSettings:
     mode: str = "fast"
     paper_iterations: int = 10_000
-    paper_learning_rate: float = 1e-3
+    # Eq. 7's eta. At 1e-3 (the default before) the first step from 0, against a gradient 600-1700
+    # long there on the keypoint model, leapt past every learned code and the descent stalled at 4-8
+    # times fast's loss; at 1e-4 it reaches fast's loss (benchmarks/latent_landscape.py, docs/closed_loop.md)
+    paper_learning_rate: float = 1e-4
     fast_candidates: int = 4
     # where ``fast`` starts: "learned", the best-explaining training codes (a nearest-training prior);
     # "zero", Cs(0) = 0 as the paper's search; "random", ``random_starts`` points drawn uniformly in
