@@ -5,7 +5,8 @@
    BPTT against a plain eager-autograd Python loop, timed in alternating rounds so that drifts
    in machine speed hit both alike. Prints min and median ms/epoch and their ratio.
 2. CAE training throughput (images/s, batch 32) at the quick and paper widths.
-3. CAE encoder latency at batch 1.
+3. CAE encoder latency at batch 1; quick-width CAE training in float32 against channels-last
+   memory with bfloat16 autocast (images/s and the loss each reaches from the same weights).
 4. Where the hand-written epoch's time goes (torch's profiler, per epoch): the per-step products
    of the recurrence (forward and BPTT), the weight-gradient product, the data's drive, the
    elementwise work, copies, the optimiser and the rest.
@@ -167,18 +168,54 @@ def benchmark_cae(steps: int) -> None:
         torch.set_num_threads(2)
 
 
+def benchmark_cae_formats(steps: int) -> None:
+    """Quick-width CAE training in float32 against channels-last memory with bfloat16 autocast,
+    from the same initial weights on the same batch, in alternating rounds: the throughput of
+    each and the reconstruction loss each reaches after ``steps`` steps (whether bf16 holds it)."""
+    torch.set_num_threads(2)
+    run = preset("quick")
+    config = run.model.cae
+    images = torch.randint(0, 256, (32, config.image_height, config.image_width, 3), dtype=torch.uint8,
+                           generator=torch.Generator().manual_seed(1))
+    batch = images.permute(0, 3, 1, 2).float().mul_(config.pixel_scale)
+    variants = {}
+    for name, fast in (("float32", False), ("channels-last + bf16", True)):
+        cae = CAE(config, generator=torch.Generator().manual_seed(0))
+        inputs = batch
+        if fast:
+            cae, inputs = cae.to(memory_format=torch.channels_last), batch.contiguous(memory_format=torch.channels_last)
+        variants[name] = (cae, torch.optim.Adam(cae.parameters(), lr=1e-4), inputs, fast, [], [])
+    for _ in range(steps):
+        for cae, optimizer, inputs, fast, durations, losses in variants.values():
+            start = time.perf_counter()
+            optimizer.zero_grad(set_to_none=True)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=fast):
+                output = cae(inputs)
+            loss = reconstruction_loss(output.float(), inputs)
+            loss.backward()
+            optimizer.step()
+            durations.append(time.perf_counter() - start)
+            losses.append(float(loss.detach()))
+    print(f"CAE training formats, quick width, batch 32, 2 threads, {steps} alternating steps from the same weights:")
+    for name, (_, _, _, _, durations, losses) in variants.items():
+        print(f"  {name:<22} {32 / statistics.median(durations[2:]):7.1f} images/s   loss after {steps} steps "
+              f"{losses[-1]:.6f} (first {losses[0]:.6f})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--epochs-per-round", type=int, default=4)
     parser.add_argument("--cae-steps", type=int, default=6)
     parser.add_argument("--profile-epochs", type=int, default=5)
+    parser.add_argument("--format-steps", type=int, default=40, help="steps of the CAE format comparison")
     arguments = parser.parse_args()
     print(f"torch {torch.__version__}, CPU capability {torch.backends.cpu.get_cpu_capability()}")
     benchmark_mtrnn(arguments.rounds, arguments.epochs_per_round)
     for threads in (1, 2):
         profile_mtrnn(arguments.profile_epochs, threads)
     benchmark_cae(arguments.cae_steps)
+    benchmark_cae_formats(arguments.format_steps)
 
 
 if __name__ == "__main__":
