@@ -522,8 +522,8 @@ class Demonstrator:
         from above the pot) and the motion after it, from the plan's last command ``last``, within
         ``steps_left`` steps.
 
-        Everything that moves a load keeps the plan's tempo (quickened, a lift or a turn throws
-        the block off the blade); the way to the new slide and the slide itself are quickened as
+        Everything that moves a load keeps the plan's tempo (a quickened lift let a block it had
+        got under fall back); the way to the new slide and the slide itself are quickened as
         far as needed, no further than ``retry_min_speed``, for the pour to be over by the episode's
         end, and the tipping back and the way home are cut where the episode ends.
 
