@@ -178,15 +178,19 @@ class Kitchen:
         sensed; the simulation after the block is exactly the one without it (same state, same
         command, same counters).
         """
-        if callable(actions) and steps is None:
-            raise ValueError("lookahead: a function of the step needs the number of steps to run")
+        if callable(actions):
+            if steps is None:
+                raise ValueError("lookahead: a function of the step needs the number of steps to run")
+            action_at, count = actions, steps
+        else:
+            rows = np.asarray(actions, dtype=float)
+            action_at, count = rows.__getitem__, len(rows)
         state = self.full_state()
         command, counted, timings = self._command.copy(), self.steps, dataclasses.replace(self.timings)
         warnings = [(w.lastinfo, w.number) for w in self.data.warning]
         try:
-            rows = range(steps) if callable(actions) else np.asarray(actions, dtype=float)
-            for row in rows:
-                self._move_to(np.asarray(actions(row), dtype=float) if callable(actions) else row)
+            for step in range(count):
+                self._move_to(np.asarray(action_at(step), dtype=float))
                 if on_step is not None:
                     on_step(self)
             yield self
