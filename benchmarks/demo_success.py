@@ -29,7 +29,9 @@ its repertoire serves a world, against how often its first does; ``--rehearsal-e
 each plan twice more under drawn joint errors of that size (not the trial's), corrected as the
 trial will be, and keeps the plan that served the most: a plan a perturbation does not undo. ``--slide '{"retries": 1}'`` lets
 the turner slide again where its slide got under no block (``SlideSettings.retries``); the rows
-say which trials did and the summary how many of them served.
+say which trials did and the summary how many of them served. ``--grip-margin N`` grips every tool
+N newtons harder than the rule does (the weak grip stays weak): whether a handle that slides in the
+fingers is what drops a tool.
 ``--layout``, ``--scoop``, ``--slide`` and ``--world`` override the kitchen's layout, the ladle's
 scoop, the turner's slide and the world's settings over the preset (JSON, as in
 ``ladle_scoop.py``): what the kitchen's proportions, the robot and the demonstrator's habits do
@@ -52,6 +54,7 @@ import numpy as np  # noqa: E402
 import toolsense  # noqa: E402,F401
 from toolsense.world import Kitchen, default_catalogue  # noqa: E402
 from toolsense.world.ingredients import random_ingredients  # noqa: E402
+from toolsense.world.truth import KitchenTruth  # noqa: E402
 from toolsense.world.ingredients import Kind  # noqa: E402
 from toolsense.control.demonstrator import expected_load_g  # noqa: E402
 from toolsense.control.tracking import BLIND, TrackingSettings, smooth_joint_error  # noqa: E402
@@ -59,20 +62,49 @@ from toolsense.control.scripted import ScoopSettings, SlideSettings  # noqa: E40
 from overrides import layout_from, scoop_settings, slide_settings, world_from  # noqa: E402
 
 
+# Steps after the tool is first held before its place in the hand is taken as the reference: the
+# fingers close over about that long.
+SETTLE_STEPS = 5
+
+
+class HandSlip:
+    """How far the held tool slides in the fingers: its origin in the grip point's frame, from
+    ``SETTLE_STEPS`` after it is first held to the last step it is held (mm, the largest)."""
+
+    def __init__(self, kitchen: Kitchen) -> None:
+        self.kitchen, self.truth = kitchen, KitchenTruth(kitchen)
+        self.held_steps, self.reference, self.largest_mm = 0, None, 0.0
+
+    def __call__(self, _observation) -> None:
+        tool = self.truth.held_tool()
+        if tool is None:
+            return
+        self.held_steps += 1
+        grip = self.kitchen.data.site("grip_point")
+        place = grip.xmat.reshape(3, 3).T @ (self.kitchen.tool_pose(tool)[0] - grip.xpos)
+        if self.held_steps == SETTLE_STEPS:
+            self.reference = place
+        elif self.reference is not None:
+            self.largest_mm = max(self.largest_mm, 1000.0 * float(np.linalg.norm(place - self.reference)))
+
+
 def run_trial(kitchen: Kitchen, seed: int, variant: str, joint_error: float = 0.0,
               scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
-              tracking: TrackingSettings = BLIND, rehearsals: int = 1, rehearsal_error: float = 0.0) -> dict:
+              tracking: TrackingSettings = BLIND, rehearsals: int = 1, rehearsal_error: float = 0.0,
+              grip_margin: float = 0.0) -> dict:
     """One trial judged by the four-stage judge; returns the stage record's figures."""
     from toolsense.control.demonstrator import demonstration_trial
 
     offsets = smooth_joint_error(joint_error, kitchen.config.motion_steps, seed) if joint_error > 0 else None
-    record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000),
+    slip = HandSlip(kitchen)
+    record, choices = demonstration_trial(kitchen, seed, variant, np.random.default_rng(seed + 1000), on_step=slip,
                                           scoop=scoop, slide=slide, offsets=offsets, tracking=tracking,
-                                          rehearsals=rehearsals, rehearsal_error=rehearsal_error)
+                                          rehearsals=rehearsals, rehearsal_error=rehearsal_error,
+                                          grip_margin=grip_margin)
     return {"held": record.held_at_end, "picked": record.picked_amount, "bowl": record.bowl_amount,
             "spilled": record.spilled_amount, "success": record.success, "grip": choices.grip if choices else 0.0,
             "failure": record.failure, "rehearsals": choices.rehearsals if choices else 0,
-            "retries": choices.slide_retries if choices else 0}
+            "retries": choices.slide_retries if choices else 0, "slip_mm": slip.largest_mm}
 
 
 def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
@@ -86,7 +118,7 @@ def heavy_load_line(rows: list[dict], variant: str, heavy_g: float) -> str:
 
 def _job(args: tuple) -> list[dict]:
     (ingredient, amount, seeds, variants, preset, joint_error, layout_text, scoop_text, slide_text, world_text, tracking,
-     rehearsals, rehearsal_error) = args
+     rehearsals, rehearsal_error, grip_margin) = args
     name = ingredient.name
     kitchen = Kitchen(ingredient, amount, world_from(preset, world_text).replace(render=False),
                       layout_from(layout_text))
@@ -96,7 +128,8 @@ def _job(args: tuple) -> list[dict]:
     for variant in variants:
         for seed in seeds:
             try:
-                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide, tracking, rehearsals, rehearsal_error)
+                row = run_trial(kitchen, seed, variant, joint_error, scoop, slide, tracking, rehearsals, rehearsal_error,
+                                grip_margin)
             except Exception as error:  # an unreachable plan or an unstable world counts as a failure
                 row = {"held": None, "picked": 0.0, "bowl": 0.0, "spilled": 0.0, "success": False, "grip": 0.0,
                        "failure": f"{type(error).__name__}: {error}"[:120]}
@@ -130,6 +163,8 @@ def main() -> None:
                         "(simulated ahead under the judge) before it acts; 1: it acts on its first plan")
     parser.add_argument("--rehearsal-error", type=float, default=0.0, help="rad: each plan is also rehearsed "
                         "twice under a drawn smooth joint error this size, corrected with --tracking")
+    parser.add_argument("--grip-margin", type=float, default=0.0, help="N the demonstrator grips harder than its "
+                        "rule (grip_for) in the correct, wrong_tool and wrong_tilt variants")
     parser.add_argument("--heavy-g", type=float, default=90.0,
                         help="g: the weak grip's success is also counted on the expected loads this heavy and more")
     args = parser.parse_args()
@@ -159,7 +194,7 @@ def main() -> None:
         for amount in amounts:
             jobs.append((ingredient, amount, list(range(args.seeds)), variants, args.preset, args.joint_error,
                          args.layout, args.scoop, args.slide, args.world, tracking, args.rehearsals,
-                         args.rehearsal_error))
+                         args.rehearsal_error, args.grip_margin))
     start = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
@@ -169,7 +204,7 @@ def main() -> None:
                 extra = f"  {r['failure']}" if r["failure"] else ""
                 print(f"{r['ingredient']:>13} {r['amount']:>5g} {r['variant']:>10} seed {r['seed']}: "
                       f"{'OK  ' if r['success'] else 'fail'} held {str(r['held']):>7} grip {r['grip']:5.1f} "
-                      f"picked {r['picked']:6.1f} bowl {r['bowl']:6.1f} spilled {r['spilled']:5.1f}"
+                      f"picked {r['picked']:6.1f} bowl {r['bowl']:6.1f} spilled {r['spilled']:5.1f} slip {r.get('slip_mm', 0):4.0f} mm"
                       f"{'' if args.rehearsals == 1 else ' plans ' + str(r.get('rehearsals', 0))}"
                       f"{' slid again ' + str(r['retries']) if r.get('retries') else ''}{extra}", flush=True)
     print(f"\nsuccess per ingredient and variant ({time.perf_counter() - start:.0f} s):")
@@ -188,6 +223,9 @@ def main() -> None:
         kinds = sorted({r["kind"] for r in sel})
         print("  per kind: " + ", ".join(f"{k} {sum(r['success'] for r in sel if r['kind'] == k)}/"
                                           f"{sum(1 for r in sel if r['kind'] == k)}" for k in kinds))
+        print("  the tool's slide in the fingers, median / largest mm: " + ", ".join(
+            f"{k} {np.median([r['slip_mm'] for r in sel if r['kind'] == k and 'slip_mm' in r] or [0]):.0f} / "
+            f"{max([r['slip_mm'] for r in sel if r['kind'] == k and 'slip_mm' in r] or [0]):.0f}" for k in kinds))
         again = [r for r in sel if r.get("retries")]
         if again:
             print(f"  slid again in {len(again)} trials, {sum(r['success'] for r in again)} of them served")

@@ -6,7 +6,8 @@
    in machine speed hit both alike. Prints min and median ms/epoch and their ratio.
 2. CAE training throughput (images/s, batch 32) at the quick and paper widths.
 3. CAE encoder latency at batch 1; quick-width CAE training in float32 against channels-last
-   memory with bfloat16 autocast (images/s and the loss each reaches from the same weights).
+   memory with bfloat16 autocast (images/s and the loss each reaches from the same weights), the
+   training setting `--cae-precision bfloat16` (`TrainConfig.cae_precision`).
 4. Where the hand-written epoch's time goes (torch's profiler, per epoch): the per-step products
    of the recurrence (forward and BPTT), the weight-gradient product, the data's drive, the
    elementwise work, copies, the optimiser and the rest.

@@ -222,6 +222,8 @@ def collect(
                                         "'{\"yaw_range_deg\": [-30, 30]}' (control/scripted.py: SlideSettings)"),
     rehearsals: int = typer.Option(1, min=1, max=64, help="plans the demonstrator may rehearse (simulated ahead "
                                    "under the judge) before it acts on the first that serves; 1: its first plan"),
+    grip_margin: float = typer.Option(0.0, min=0.0, max=40.0, help="N the demonstrator grips every tool harder "
+                                      "than its rule (the weak grip stays weak); 0: the rule's grip"),
     backend: str = BACKEND_OPTION,
     address: Optional[str] = ADDRESS_OPTION,
 ) -> None:
@@ -240,7 +242,7 @@ def collect(
         settings = dataclasses.replace(settings, max_attempts=max_attempts)
     if repetitions is not None:
         settings = dataclasses.replace(settings, repetitions=repetitions)
-    settings = dataclasses.replace(settings, rehearsals=rehearsals)
+    settings = dataclasses.replace(settings, rehearsals=rehearsals, grip_margin=grip_margin)
     if joint_error > 0:
         from .control.tracking import TrackingSettings
 
@@ -316,6 +318,9 @@ def train(
                    "preset's, the paper's 0.9)"),
     seed: int = typer.Option(0, min=0, help="training seed: initial weights, batches, input noise (another seed "
                                             "trains another model of the same recipe)"),
+    cae_precision: Optional[str] = typer.Option(
+        None, help="float32 | bfloat16 (channels-last memory under bf16 autocast, weights float32; faster on "
+                   "CPUs with bf16 units); default: the preset's, float32"),
 ) -> None:
     """Train the CAE and the MTRNN (per-sequence Cs(0)) on recorded episodes; resumable."""
     from .experiments.datasets import load_sequences
@@ -330,7 +335,7 @@ def train(
                  "mtrnn_final_learning_rate": mtrnn_final_learning_rate, "mtrnn_motor_weight": mtrnn_motor_weight,
                  "mtrnn_focus_weight": mtrnn_focus_weight, "mtrnn_input_noise": mtrnn_input_noise,
                  "mtrnn_input_noise_blocks": None if mtrnn_input_noise_blocks is None
-                 else parse_names(mtrnn_input_noise_blocks), "seed": seed}
+                 else parse_names(mtrnn_input_noise_blocks), "seed": seed, "cae_precision": cae_precision}
     config = dataclasses.replace(config, train=dataclasses.replace(
         config.train, **{name: value for name, value in overrides.items() if value is not None}))
     motor = {"motor_source": motor_source, "motor_space": motor_space, "scaled_bound": scaled_bound}

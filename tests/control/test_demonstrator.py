@@ -50,6 +50,18 @@ def test_choices_follow_the_ingredient(catalogue, world):
     assert set(VARIANTS) == {"correct", "wrong_tool", "weak_grip", "wrong_tilt"}
 
 
+def test_a_grip_margin_grips_harder_by_that_much_and_leaves_the_weak_grip_weak(catalogue, world):
+    bran = Kitchen(catalogue["roasted bran"], 600, world)  # a light load: the margin is not capped
+    for variant in ("correct", "wrong_tool", "weak_grip"):
+        plain = Demonstrator(np.random.default_rng(3), variant).choose(bran)
+        firmer = Demonstrator(np.random.default_rng(3), variant, grip_margin=4.0).choose(bran)
+        expected = plain.grip if variant == "weak_grip" else min(plain.grip + 4.0, world.max_grip_force)
+        assert firmer.grip == pytest.approx(expected, abs=0.01)
+    assert Demonstrator(np.random.default_rng(3), grip_margin=100.0).choose(bran).grip == world.max_grip_force
+    with pytest.raises(ValueError, match="grip_margin"):
+        Demonstrator(np.random.default_rng(0), grip_margin=-1.0)
+
+
 def test_the_lip_skims_a_deep_bed_lower_when_it_is_light(catalogue, world):
     from toolsense.control.scripted import ScoopSettings
     scoop = ScoopSettings()

@@ -121,6 +121,16 @@ def test_a_folder_collected_with_another_perturbation_is_not_resumed_into(tmp_pa
         _check_resumable(tmp_path, dataclasses.replace(SETTINGS, policy="runs/model"))
     with pytest.raises(DatasetError, match=r"field 'settings\.rehearsals'"):
         _check_resumable(tmp_path, dataclasses.replace(SETTINGS, rehearsals=4))
+    with pytest.raises(DatasetError, match=r"field 'settings\.grip_margin'"):
+        _check_resumable(tmp_path, dataclasses.replace(SETTINGS, grip_margin=4.0))
+
+
+def test_a_grip_margin_is_a_force_within_the_grippers_and_not_beside_a_policy():
+    for bad in (-1.0, 41.0, float("nan")):
+        with pytest.raises(ValueError, match="grip_margin"):
+            dataclasses.replace(SETTINGS, grip_margin=bad)
+    with pytest.raises(ValueError, match="grip_margin"):
+        dataclasses.replace(SETTINGS, grip_margin=4.0, policy="runs/model")
 
 
 def test_rehearsals_are_a_whole_number_and_not_beside_a_policy():

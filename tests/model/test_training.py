@@ -344,3 +344,25 @@ def test_a_model_fed_perturbed_motor_values_learns_to_answer_them(tmp_path, make
         return float(((predictions[:, :steps] - wanted[:, 1:steps + 1])[..., motor] ** 2).mean())
 
     assert motor_error(recovering) < motor_error(plain)
+
+
+def test_a_cae_trained_under_bfloat16_learns_as_float32_does_and_saves_float32(tmp_path, make_sequences) -> None:
+    from toolsense.model.config import ConfigError
+
+    config = preset("tiny")
+    config = dataclasses.replace(config, train=dataclasses.replace(config.train, mtrnn_epochs=2, cae_epochs=4))
+    sequences = make_sequences(config.model.cae, per_family=2, length=20)
+    finals = {}
+    for precision in ("float32", "bfloat16"):
+        chosen = dataclasses.replace(config, train=dataclasses.replace(config.train, cae_precision=precision))
+        model = train_model(sequences, chosen, tmp_path / precision)
+        curve = model.curves.cae_loss_per_value
+        assert curve[-1] < curve[0]
+        finals[precision] = curve[-1]
+        assert all(p.dtype == torch.float32 for p in model.cae.parameters())
+        loaded = load_model(tmp_path / precision)
+        assert loaded.config.train.cae_precision == precision
+        np.testing.assert_array_equal(loaded.encode_images(sequences[0].image), model.encode_images(sequences[0].image))
+    assert finals["bfloat16"] == pytest.approx(finals["float32"], rel=0.25)
+    with pytest.raises(ConfigError, match="train.cae_precision"):
+        dataclasses.replace(config.train, cae_precision="float16")

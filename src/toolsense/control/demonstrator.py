@@ -239,7 +239,7 @@ class Demonstrator:
     def __init__(self, rng: np.random.Generator, variant: str = "correct",
                  scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
                  rehearsals: int = 1, rehearsal_error: float = 0.0, rehearsal_draws: int = 2,
-                 tracking: TrackingSettings = BLIND) -> None:
+                 tracking: TrackingSettings = BLIND, grip_margin: float = 0.0) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"unknown demonstrator variant {variant!r}; known: {', '.join(VARIANTS)}")
         if not (isinstance(rehearsals, int) and rehearsals >= 1):
@@ -248,8 +248,11 @@ class Demonstrator:
             raise ValueError(f"rehearsal_error: must be a finite number of rad >= 0, got {rehearsal_error!r}")
         if not (isinstance(rehearsal_draws, int) and rehearsal_draws >= 1):
             raise ValueError(f"rehearsal_draws: must be a whole number of at least 1, got {rehearsal_draws!r}")
+        if not (np.isfinite(grip_margin) and grip_margin >= 0.0):
+            raise ValueError(f"grip_margin: must be a finite number of N >= 0, got {grip_margin!r}")
         self.rng = rng
         self.variant = variant
+        self.grip_margin = grip_margin
         self.scoop = scoop
         self.slide = slide
         self.rehearsals = rehearsals
@@ -271,7 +274,7 @@ class Demonstrator:
         right = kitchen.ingredient.best_tool
         tool = {"ladle": "turner", "turner": "ladle"}[right] if self.variant == "wrong_tool" else right
         jitter = rng.uniform(-1.0, 1.0)  # one draw for every variant: the same trial otherwise
-        grip = grip_for(kitchen) + 1.5 * jitter
+        grip = grip_for(kitchen) + self.grip_margin + 1.5 * jitter
         if self.variant == "weak_grip":
             grip = WEAK_GRIP + 0.5 * jitter
         grip = float(np.clip(grip, 1.0, kitchen.config.max_grip_force))
@@ -603,7 +606,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
                         scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
                         offsets: np.ndarray | None = None, tracking: TrackingSettings = BLIND,
                         on_step: Callable[[Observation], None] | None = None, rehearsals: int = 1,
-                        rehearsal_error: float = 0.0) -> tuple[StageRecord, DemoChoices | None]:
+                        rehearsal_error: float = 0.0, grip_margin: float = 0.0) -> tuple[StageRecord, DemoChoices | None]:
     """One judged trial of the demonstrator (the ceiling a learned policy is measured against).
 
     The fixed stirring, the gap, then the planned motion part; the natural variation draws from
@@ -612,7 +615,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
     policy must follow the plan); ``tracking`` says how the demonstrator corrects what it sees
     of them (`toolsense.control.tracking`; blind by default). ``rehearsals``: how many plans the
     demonstrator may rehearse before it acts, ``rehearsal_error`` the joint error it rehearses
-    them under too (`Demonstrator.plan`).
+    them under too (`Demonstrator.plan`), ``grip_margin`` the N it grips harder than its rule.
     A plan out of the arm's reach is a trial in which nothing was grasped, and its record says why.
     ``on_step`` is handed every observation, the stirring's once it is over, then each motion
     step's after the judge saw it (to keep what the trial sensed; it changes nothing in the trial).
@@ -623,7 +626,7 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
             on_step(observation)
     monitor = TrialMonitor(KitchenTruth(kitchen))
     demonstrator = Demonstrator(rng if rng is not None else np.random.default_rng(seed), variant, scoop, slide,
-                                rehearsals, rehearsal_error, tracking=tracking)
+                                rehearsals, rehearsal_error, tracking=tracking, grip_margin=grip_margin)
     try:
         actions, choices = demonstrator.plan(kitchen)
     except IKError as error:
@@ -640,18 +643,19 @@ def demonstration_trial(kitchen: Kitchen, seed: int, variant: str = "correct",
 def demonstrator_planner(rng: np.random.Generator, variant: str = "correct", joint_error: float = 0.0,
                          tracking: TrackingSettings = BLIND,
                          slide: SlideSettings = SlideSettings(),
-                         rehearsals: int = 1, rehearsal_error: float = 0.0) -> Callable[[Kitchen], tuple[Any, dict]]:
+                         rehearsals: int = 1, rehearsal_error: float = 0.0,
+                         grip_margin: float = 0.0) -> Callable[[Kitchen], tuple[Any, dict]]:
     """A ``MotionPlanner`` for ``toolsense.data.recording``: kitchen -> (motion, choices dict).
 
     ``slide``: how the turner slides under a block (`SlideSettings`); ``rehearsals``: how many
     plans it may rehearse before it acts, ``rehearsal_error`` the joint error it rehearses them
-    under too (`Demonstrator.plan`).
+    under too (`Demonstrator.plan`), ``grip_margin`` the N it grips harder than its rule.
     ``joint_error`` > 0 (rad) perturbs every command sent by a smooth error of that size, seeded
     from ``rng``, and ``tracking`` is how the demonstrator answers it: a recovery demonstration
     (the recorded command is the demonstrator's, the perturbed one is recorded as executed).
     """
     demonstrator = Demonstrator(rng, variant, slide=slide, rehearsals=rehearsals, rehearsal_error=rehearsal_error,
-                                tracking=tracking)
+                                tracking=tracking, grip_margin=grip_margin)
 
     def planner(kitchen: Kitchen) -> tuple[Any, dict]:
         actions, choices = demonstrator.plan(kitchen)

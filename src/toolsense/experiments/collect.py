@@ -51,12 +51,17 @@ class CollectSettings:
     # Plans the demonstrator may rehearse (simulated ahead under the judge) before it acts on the
     # first that serves (`Demonstrator.plan`); 1: it acts on its first plan, as the paper's data.
     rehearsals: int = 1
+    # Newtons the demonstrator grips harder than its rule (`Demonstrator`'s ``grip_margin``; the weak
+    # grip stays weak); 0: the rule's grip, as the paper-preset data so far were recorded.
+    grip_margin: float = 0.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.joint_error) and 0.0 <= self.joint_error <= 0.1):
             raise ValueError(f"joint_error: must be within [0, 0.1] rad, got {self.joint_error!r}")
         if not (isinstance(self.rehearsals, int) and 1 <= self.rehearsals <= 64):
             raise ValueError(f"rehearsals: must be a whole number within [1, 64], got {self.rehearsals!r}")
+        if not (np.isfinite(self.grip_margin) and 0.0 <= self.grip_margin <= 40.0):
+            raise ValueError(f"grip_margin: must be within [0, 40] N, got {self.grip_margin!r}")
         if self.policy:
             from ..control.policy_states import check_policy_share  # torch: only where a policy drives
 
@@ -64,6 +69,9 @@ class CollectSettings:
         if self.policy and self.rehearsals > 1:
             raise ValueError("rehearsals: the states a policy visits are recorded as the policy reaches them, "
                              "not rehearsed; choose one")
+        if self.policy and self.grip_margin > 0:
+            raise ValueError("grip_margin: the states a policy visits are recorded with the demonstrator's own "
+                             "grip; choose one")
         if self.policy and (self.joint_error > 0 or self.tracking.active):
             raise ValueError("policy: the states a policy visits and a perturbed demonstrator are two variants "
                              "of the collection; choose one")
@@ -113,10 +121,11 @@ def plan_specs(settings: CollectSettings, ingredients_file: str | None = None) -
 
 def default_planner_factory(kitchen: Kitchen, rng: np.random.Generator, joint_error: float = 0.0,
                             tracking: TrackingSettings = BLIND, slide: SlideSettings = SlideSettings(),
-                            rehearsals: int = 1) -> MotionPlanner:
+                            rehearsals: int = 1, grip_margin: float = 0.0) -> MotionPlanner:
     from ..control.demonstrator import demonstrator_planner
 
-    return demonstrator_planner(rng, joint_error=joint_error, tracking=tracking, slide=slide, rehearsals=rehearsals)
+    return demonstrator_planner(rng, joint_error=joint_error, tracking=tracking, slide=slide, rehearsals=rehearsals,
+                                grip_margin=grip_margin)
 
 
 PlannerFactory = Callable[[Kitchen, np.random.Generator], MotionPlanner]
@@ -221,10 +230,11 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
     elif planner_factory is None:
         planner_factory = functools.partial(default_planner_factory, joint_error=settings.joint_error,
                                             tracking=settings.tracking, slide=settings.slide,
-                                            rehearsals=settings.rehearsals)
-    elif settings.joint_error > 0 or settings.tracking.active or settings.policy or settings.rehearsals > 1:
-        raise ValueError("joint_error, tracking, policy and rehearsals make the collection's own planners; a planner "
-                         "factory of one's own perturbs and rehearses its own motions")
+                                            rehearsals=settings.rehearsals, grip_margin=settings.grip_margin)
+    elif (settings.joint_error > 0 or settings.tracking.active or settings.policy or settings.rehearsals > 1
+          or settings.grip_margin > 0):
+        raise ValueError("joint_error, tracking, policy, rehearsals and grip_margin make the collection's own "
+                         "planners; a planner factory of one's own perturbs, rehearses and grips its own motions")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _check_resumable(out, settings)
@@ -256,7 +266,7 @@ def collect(out: str | Path, settings: CollectSettings, *, workers: int = 2, ing
 # What makes an episode the one a folder means: a resumed or extended collection must match them
 # (repetitions, attempts, ingredients and amounts may grow; the worlds and the perturbation may not).
 _RESUME_FIELDS = ("world_preset", "base_seed", "joint_error", "tracking", "policy", "policy_share", "slide",
-                  "rehearsals")
+                  "rehearsals", "grip_margin")
 
 
 def _check_resumable(out: Path, settings: CollectSettings) -> None:

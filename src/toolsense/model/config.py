@@ -295,6 +295,9 @@ class ModelConfig:
         return self.modalities.sensor_indices(self.cae.feature_size)
 
 
+CAE_PRECISIONS = ("float32", "bfloat16")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """How the CAE and then the MTRNN are trained; the settings beyond the paper are off by default.
@@ -312,6 +315,10 @@ class TrainConfig:
     cae_epochs: int = 20
     cae_batch_size: int = 32
     cae_frame_stride: int = 1  # the CAE trains on every n-th frame of every sequence
+    # "bfloat16": the CAE trains in channels-last memory under bfloat16 autocast (the weights, the
+    # optimiser and the loss stay float32), about a quarter faster on a CPU with bf16 units
+    # (benchmarks/train_speed.py); "float32": as published
+    cae_precision: str = "float32"
     mtrnn_optimizer: OptimizerName = "adam"
     mtrnn_learning_rate: float = 1e-3
     # cap on the global gradient norm (weights, biases, Cs(0)) per data value B (L-1) io, so that it
@@ -337,6 +344,8 @@ class TrainConfig:
                 self.device in ("auto", "cpu", "cuda") or (
                     self.device.startswith("cuda:") and self.device[5:].isdecimal())):
             _fail("train.device", "must be auto, cpu, cuda or cuda:N", self.device)
+        if self.cae_precision not in CAE_PRECISIONS:
+            _fail("train.cae_precision", f"must be {' or '.join(CAE_PRECISIONS)}", self.cae_precision)
         for name in ("cae_optimizer", "mtrnn_optimizer"):
             if getattr(self, name) not in ("sgd", "adam"):
                 _fail(f"train.{name}", "must be sgd or adam", getattr(self, name))
@@ -399,7 +408,7 @@ def config_to_dict(config: Any) -> dict[str, Any]:
 # Fields added after models were first saved; their defaults reproduce the earlier behaviour.
 LATER_FIELDS = frozenset({"mtrnn_final_learning_rate", "mtrnn_motor_weight", "mtrnn_focus_weight", "motor_space",
                           "scaled_bound", "mtrnn_input_noise", "mtrnn_input_noise_blocks", "encoder", "keypoints",
-                          "keypoint_temperature", "keypoint_sigma"})
+                          "keypoint_temperature", "keypoint_sigma", "cae_precision"})
 
 
 def config_from_dict(cls: type, data: Any, path: str = "") -> Any:

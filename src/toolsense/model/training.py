@@ -292,6 +292,9 @@ def _train_cae(sequences: Sequence[SequenceArrays], config: RunConfig, device: t
     train = config.train
     cae = CAE(config.model.cae, generator=torch.Generator().manual_seed(_seed(config, 1)))
     cae = cae.to(device)
+    low_precision = train.cae_precision == "bfloat16"
+    if low_precision:  # the frames arrive channels-last (images_to_tensor): the weights follow them
+        cae = cae.to(memory_format=torch.channels_last)
     optimizer = _optimizer(train.cae_optimizer, list(cae.parameters()), train.cae_learning_rate,
                            train.cae_momentum)
     state = _StageState(state_path, "cae", config, fingerprint)
@@ -309,7 +312,9 @@ def _train_cae(sequences: Sequence[SequenceArrays], config: RunConfig, device: t
         for first in range(0, len(frames), train.cae_batch_size):
             batch = images_to_tensor(frames[order[first:first + train.cae_batch_size]],
                                      config.model.cae, device)
-            loss = reconstruction_loss(cae(batch), batch)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=low_precision):
+                reconstruction = cae(batch)
+            loss = reconstruction_loss(reconstruction.float(), batch)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
