@@ -30,8 +30,8 @@ each plan twice more under drawn joint errors of that size (not the trial's), co
 trial will be, and keeps the plan that served the most: a plan a perturbation does not undo. ``--slide '{"retries": 1}'`` lets
 the turner slide again where its slide got under no block (``SlideSettings.retries``); the rows
 say which trials did and the summary how many of them served. ``--grip-margin N`` grips every tool
-N newtons harder than the rule does (the weak grip stays weak): whether a handle that slides in the
-fingers is what drops a tool.
+N newtons harder than the rule does (the weak grip stays weak): whether a tool that moves in the
+fingers is what drops it; every row says how far the held tool moved in the fingers (``slip``, mm).
 ``--layout``, ``--scoop``, ``--slide`` and ``--world`` override the kitchen's layout, the ladle's
 scoop, the turner's slide and the world's settings over the preset (JSON, as in
 ``ladle_scoop.py``): what the kitchen's proportions, the robot and the demonstrator's habits do
@@ -68,8 +68,8 @@ SETTLE_STEPS = 5
 
 
 class HandSlip:
-    """How far the held tool slides in the fingers: its origin in the grip point's frame, from
-    ``SETTLE_STEPS`` after it is first held to the last step it is held (mm, the largest)."""
+    """How far the held tool moves in the fingers (slides or turns): its origin in the grip point's
+    frame, from ``SETTLE_STEPS`` after it is first held to the last step it is held (mm, the largest)."""
 
     def __init__(self, kitchen: Kitchen) -> None:
         self.kitchen, self.truth = kitchen, KitchenTruth(kitchen)
@@ -223,7 +223,7 @@ def main() -> None:
         kinds = sorted({r["kind"] for r in sel})
         print("  per kind: " + ", ".join(f"{k} {sum(r['success'] for r in sel if r['kind'] == k)}/"
                                           f"{sum(1 for r in sel if r['kind'] == k)}" for k in kinds))
-        print("  the tool's slide in the fingers, median / largest mm: " + ", ".join(
+        print("  how far the tool moved in the fingers, median / largest mm: " + ", ".join(
             f"{k} {np.median([r['slip_mm'] for r in sel if r['kind'] == k and 'slip_mm' in r] or [0]):.0f} / "
             f"{max([r['slip_mm'] for r in sel if r['kind'] == k and 'slip_mm' in r] or [0]):.0f}" for k in kinds))
         again = [r for r in sel if r.get("retries")]

@@ -234,7 +234,11 @@ def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 class Demonstrator:
-    """Plans the motion part for one trial. ``rng`` gives the natural variation between trials."""
+    """Plans the motion part for one trial. ``rng`` gives the natural variation between trials.
+
+    ``grip_margin``: newtons gripped harder than `grip_for`'s rule by every variant but the weak
+    grip (0: the rule; docs/demonstrations.md, "A firmer grip", measures 4).
+    """
 
     def __init__(self, rng: np.random.Generator, variant: str = "correct",
                  scoop: ScoopSettings = ScoopSettings(), slide: SlideSettings = SlideSettings(),
