@@ -471,6 +471,9 @@ def evaluate(
     sensor_balance: str = SENSOR_BALANCE_OPTION,
     backend: str = BACKEND_OPTION,
     address: Optional[str] = ADDRESS_OPTION,
+    regression: Optional[str] = typer.Option(None, help="search Cs(0) again every few motion steps over all sensed so "
+                                             "far, as JSON of perception/error_regression.py's RegressionSettings, "
+                                             "e.g. '{\"every\": 10}' ('{}': its defaults); default: once, as the paper"),
     figures: bool = typer.Option(False, "--figures", help="also OUT/<condition>/<stem>.png per valid trial run now "
                                  "(demonstrator included): camera frames at the stage changes, sensor traces, search "
                                  "loss, verdict; trials already recorded get none; records are unchanged"),
@@ -487,8 +490,16 @@ def evaluate(
     world_preset(preset)
     load_model(model)  # refuse a bad model folder here, not in every worker
     specs = default_trials(trials, seeds, file)
+    regression_settings = None
+    if regression is not None:
+        from .perception.error_regression import RegressionSettings
+
+        try:
+            regression_settings = RegressionSettings.from_fields(json.loads(regression))
+        except (ValueError, TypeError) as error:
+            _fail(f"--regression: {error}")
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
-                                sensor_balance=sensor_balance)
+                                sensor_balance=sensor_balance, regression=regression_settings)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

@@ -10,11 +10,13 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
-from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings, baseline_generator
+from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings, MotionGenerator, baseline_generator
 from toolsense.perception import SearchSettings
+from toolsense.perception.error_regression import RegressionSettings
 from toolsense.world import Kitchen, default_catalogue
 
 
@@ -174,3 +176,34 @@ def test_feedback_rates_outside_zero_to_one_are_refused(setup):
         ClosedLoop(model, LoopSettings(generation_feedback_rate=1.5))
     with pytest.raises(LoopError, match="entry_feedback_rate"):
         ClosedLoop(model, LoopSettings(entry_feedback_rate=-0.1))
+
+
+def test_error_regression_re_runs_the_network_from_the_new_code_over_the_inputs_it_was_given(setup):
+    model, world, catalogue = setup
+    regression = RegressionSettings(every=8, first_step=4, iterations=5)
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(mode="fast", fast_max_iterations=30), regression=regression))
+    first = loop.run(Kitchen(catalogue["rice"], 300, world), seed=5).to_dict()
+    sensed = [entry["sensed_steps"] for entry in first["regressions"]]
+    assert sensed == [s for s in range(1, world.motion_steps + 1) if regression.due(s)] and sensed
+    assert first["regression_settings"]["every"] == 8 and len(first["final_slow_state"]) == len(first["slow_state"])
+    assert all(entry["loss_after"] <= entry["loss_before"] for entry in first["regressions"])
+    second = loop.run(Kitchen(catalogue["rice"], 300, world), seed=5).to_dict()
+    for record in (first, second):
+        record.pop("search_seconds"), record.pop("step_ms")
+    assert first == second  # deterministic with the regression too
+    # the replay from a code equals the online stepping that code drove
+    kitchen = Kitchen(catalogue["rice"], 300, world)
+    kitchen.reset(5)
+    loop.prepare(kitchen)
+    commands: list[np.ndarray] = []
+    stirring = kitchen.stir(on_step=lambda _: commands.append(kitchen.command))
+    observed, search = loop.perceive(kitchen, 5, stirring, commands)
+    quiet = ClosedLoop(model, LoopSettings(regression=RegressionSettings(first_step=1000)))
+    quiet.prepare(kitchen)
+    generator = MotionGenerator(quiet, search.slow_state, observed, world.stir_steps)
+    for _ in range(6):
+        observation = kitchen.step(generator.command(kitchen.command[:6]))
+        generator.observe(observation, kitchen.command)
+    internal, prediction = generator._run(generator.slow_state, generator.inputs)
+    assert generator.inputs.shape[0] == world.stir_steps + 6 and not generator.regressions
+    assert torch.allclose(internal, generator.internal, atol=1e-6) and torch.allclose(prediction, generator.prediction, atol=1e-6)

@@ -38,6 +38,7 @@ from ..model.mtrnn import mix_feedback
 from ..model.normalize import assemble_io
 from ..model.trained import LatentCode, TrainedModel
 from ..perception import SearchResult, SearchSettings, search_latent
+from ..perception.error_regression import RegressionSettings, regress_latent
 from ..world.config import WorldConfig
 from ..world.ingredients import amount_text
 from ..world.judge import JudgeSettings, TrialMonitor
@@ -68,6 +69,9 @@ class LoopSettings:
     # sent as it is while open. ``close_below`` None: every opening is sent as predicted.
     close_below: float | None = 0.02
     open_above: float = 0.045
+    # Cs(0) searched again while the motion runs (``toolsense.perception.error_regression``); None:
+    # once, over the stirring, as the paper does
+    regression: RegressionSettings | None = None
 
 
 @dataclass
@@ -97,6 +101,11 @@ class TrialRecord:
     # was inside the pot: the tilt it worked at (0 upright; level: the ladle's cup at 70, the
     # turner's blade at 10; the demonstrator's ladle sweeps at -42). None if no tool got there.
     work_tilt_deg: float | None = None
+    regression_settings: dict[str, Any] | None = None  # ``LoopSettings.regression`` as fields; None: off
+    # with it: per regression the sensed step it followed, how far Cs(0) moved, Eq. 8's error
+    # before and after, and the largest jump of a predicted motor value it caused (scaled units)
+    regressions: list[dict[str, float]] | None = None
+    final_slow_state: list[float] | None = None  # the Cs(0) in force at the end (regression only)
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
@@ -229,6 +238,8 @@ class ClosedLoop:
             motion.seconds += time.perf_counter() - tick
             if motion.kept:
                 motion.keep(observation, kitchen.command, motion.monitor.truth.ground_truth().amount("bowl"))
+        if self.settings.regression is not None:
+            motion.regressions, motion.slow_state = generator.regressions, generator.slow_state
         return motion
 
     def _record(self, kitchen: Kitchen, seed: int, search: SearchResult, observed: np.ndarray,
@@ -259,6 +270,9 @@ class ClosedLoop:
             first_tool=record.first_tool, mean_grip=float(np.mean(motion.grips)) if motion.grips else 0.0,
             stages=record.to_dict(), step_ms=1000.0 * motion.seconds / max(steps, 1),
             work_tilt_deg=round(float(np.median(motion.working_tilts)), 2) if motion.working_tilts else None,
+            regression_settings=None if self.settings.regression is None else asdict(self.settings.regression),
+            regressions=motion.regressions,
+            final_slow_state=None if motion.regressions is None else [float(v) for v in motion.slow_state],
             arrays=arrays,
         )
 
@@ -270,22 +284,35 @@ class MotionGenerator:
     what the step sensed and the command in force, mixes it with the prediction at the
     generation feedback rate (Eq. 4) and steps the MTRNN once. The closed loop alternates the
     two; a collection of the states a policy visits (`toolsense.control.policy_states`) does too.
+    With ``LoopSettings.regression`` it keeps the inputs it was given, searches Cs(0) again every
+    few steps over them (`regress_latent`) and re-runs the network from the new Cs(0).
     """
 
     def __init__(self, loop: ClosedLoop, slow_state: np.ndarray, observed: np.ndarray, stir_steps: int) -> None:
         """Enter the motion part: the network re-run from the Cs(0) found over the stirring data
         ``observed`` at the loop's entry feedback rate, as a training sequence flows into it."""
         self.loop = loop
-        mtrnn, device = loop.model.mtrnn, loop.model.device
+        self.stir_steps = stir_steps
+        self.slow_state = np.asarray(slow_state, dtype=np.float32)
+        self.inputs = torch.as_tensor(observed[:stir_steps], dtype=torch.float32, device=loop.model.device)
+        self.internal, self.prediction = self._run(self.slow_state, self.inputs)
+        self.sensed = 0  # motion steps observed
+        self.regressions: list[dict[str, float]] = []
+
+    def _run(self, slow_state: np.ndarray, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The network from ``slow_state`` over ``inputs`` as the loop fed them: the first in full,
+        the stirring's at the entry feedback rate, the motion's at the generation rate."""
+        loop, mtrnn = self.loop, self.loop.model.mtrnn
         with torch.no_grad():
-            internal = mtrnn.initial_state(torch.as_tensor(slow_state[None], dtype=torch.float32, device=device))
-            rows = torch.as_tensor(observed, dtype=torch.float32, device=device)
-            prediction = rows[:1]
-            for t in range(stir_steps):
-                io_input = rows[t:t + 1] if t == 0 else mix_feedback(prediction, rows[t:t + 1], loop.entry_rate)
+            internal = mtrnn.initial_state(torch.as_tensor(slow_state[None], dtype=torch.float32,
+                                                           device=loop.model.device))
+            prediction = inputs[:1]
+            for t in range(inputs.shape[0]):
+                rate = loop.entry_rate if t < self.stir_steps else loop.generation_rate
+                io_input = inputs[t:t + 1] if t == 0 else mix_feedback(prediction, inputs[t:t + 1], rate)
                 internal = mtrnn.step(internal, io_input)
                 prediction = mtrnn.prediction(internal)
-        self.internal, self.prediction = internal, prediction
+        return internal, prediction
 
     def command(self, previous_arm: np.ndarray) -> np.ndarray:
         """The next robot command (8,); ``previous_arm``: the arm joint targets in force."""
@@ -300,6 +327,28 @@ class MotionGenerator:
                                    device=loop.model.device)
             self.internal = mtrnn.step(self.internal, mix_feedback(self.prediction, live, loop.generation_rate))
             self.prediction = mtrnn.prediction(self.internal)
+        self.sensed += 1
+        settings = loop.settings.regression
+        if settings is None:
+            return
+        self.inputs = torch.cat([self.inputs, live])
+        if settings.due(self.sensed):
+            self._regress(settings)
+
+    def _regress(self, settings: RegressionSettings) -> None:
+        rate = settings.feedback_rate if settings.feedback_rate is not None else self.loop.generation_rate
+        result = regress_latent(self.loop.model, self.inputs, self.slow_state, rate, settings)
+        moved = float(np.linalg.norm(result.slow_state - self.slow_state))
+        jump = 0.0
+        if moved > 0.0:
+            before = self.prediction
+            self.slow_state = result.slow_state
+            self.internal, self.prediction = self._run(self.slow_state, self.inputs)
+            motor = next(block for block in self.loop.io_layout if block.name == "motor")
+            jump = float((self.prediction - before)[0, motor.start:motor.stop].abs().max())
+        self.regressions.append({"sensed_steps": self.sensed, "moved": round(moved, 6),
+                                 "loss_before": round(result.loss_before, 6), "loss_after": round(result.loss_after, 6),
+                                 "motor_jump": round(jump, 6)})
 
 
 def baseline_generator(ingredient: str, amount: float, seed: int) -> np.random.Generator:
@@ -327,6 +376,8 @@ class _Motion:
     images: list[np.ndarray] = field(default_factory=list)
     traces: dict[str, list[np.ndarray]] = field(
         default_factory=lambda: {key: [] for key in ("joints", "grip", "force", "tactile")})
+    regressions: list[dict[str, float]] | None = None  # the generator's, with ``LoopSettings.regression``
+    slow_state: np.ndarray | None = None  # the Cs(0) in force at the end, likewise
 
     def keep(self, observation: Observation, command: np.ndarray, bowl: float) -> None:
         self.commands.append(command)

@@ -31,6 +31,7 @@ from .pool import Backend, run_groups
 
 if TYPE_CHECKING:
     from ..perception import SearchSettings
+    from ..perception.error_regression import RegressionSettings
 
 CONDITIONS = ("fast", "fast_from_zero", "fast_from_random", "paper", "random", "mean", "demonstrator")
 
@@ -63,6 +64,7 @@ class EvaluateSettings:
     generation_feedback_rate: float | None = None  # None: the model's (``LoopSettings``)
     entry_feedback_rate: float | None = None
     sensor_balance: str = "sum"  # Eq. 8's weighting of the modalities (``SearchSettings.sensor_balance``)
+    regression: RegressionSettings | None = None  # Cs(0) searched again during the motion (``LoopSettings``)
 
 
 def trial_specs(catalogue_names: list[str], amounts: dict[str, list[float]], seeds: list[int]) -> list[TrialSpec]:
@@ -111,7 +113,8 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
         model = load_model(model_dir)
         loop = ClosedLoop(model, LoopSettings(search=search_settings(condition, settings.sensor_balance),
                                               generation_feedback_rate=settings.generation_feedback_rate,
-                                              entry_feedback_rate=settings.entry_feedback_rate))
+                                              entry_feedback_rate=settings.entry_feedback_rate,
+                                              regression=settings.regression))
         kitchen = Kitchen(ingredient, specs[0].amount,
                           world.replace(render=figures or model.config.model.modalities.image))
 
@@ -282,7 +285,10 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                                          and d["stages"].get("bowl_amount", 0.0) < 2 for d in served),
             "rests_on": {"slow_context": slow_context_source(condition),
                          "generation_feedback_rates": sorted({d["generation_feedback_rate"] for d in valid
-                                                              if d.get("generation_feedback_rate") is not None})},
+                                                              if d.get("generation_feedback_rate") is not None}),
+                         # the error regression's settings (JSON), one entry per distinct setting; [] : none
+                         "regression": sorted({json.dumps(d["regression_settings"], sort_keys=True) for d in valid
+                                               if d.get("regression_settings") is not None})},
         }
     return summary
 
