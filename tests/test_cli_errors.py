@@ -84,3 +84,15 @@ def test_the_stirring_refuses_what_it_cannot_do_in_one_line(arguments, says):
     result = CliRunner().invoke(app, ["stir", "--preset", "tiny", *arguments])
     assert result.exit_code == 2, result.output
     assert says in result.output and "Traceback" not in result.output
+
+
+@pytest.mark.parametrize("value, says", [
+    ('{"often": 1}', "unknown field(s) often"),
+    ('{"every": 0}', "'every'"),
+    ("[1]", "JSON object"),
+    ("{", "--regression"),
+])
+def test_bad_regression_settings_are_refused_before_any_trial(value, says):
+    result = CliRunner().invoke(app, ["evaluate", *STOPS_EARLY[("evaluate",)], "--regression", value])
+    assert result.exit_code == 2, result.output
+    assert says in result.output and "--regression" in result.output and "Traceback" not in result.output

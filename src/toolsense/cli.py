@@ -484,12 +484,6 @@ def evaluate(
     from .world import world_preset
 
     _check_sensor_balance(sensor_balance)
-    chosen = _conditions(conditions)
-    pool = _backend(backend, address)
-    file = _ingredient_file(ingredients_file)
-    world_preset(preset)
-    load_model(model)  # refuse a bad model folder here, not in every worker
-    specs = default_trials(trials, seeds, file)
     regression_settings = None
     if regression is not None:
         from .perception.error_regression import RegressionSettings
@@ -498,6 +492,12 @@ def evaluate(
             regression_settings = RegressionSettings.from_fields(json.loads(regression))
         except (ValueError, TypeError) as error:
             _fail(f"--regression: {error}")
+    chosen = _conditions(conditions)
+    pool = _backend(backend, address)
+    file = _ingredient_file(ingredients_file)
+    world_preset(preset)
+    load_model(model)  # refuse a bad model folder here, not in every worker
+    specs = default_trials(trials, seeds, file)
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
                                 sensor_balance=sensor_balance, regression=regression_settings)
     _output_folder(out)

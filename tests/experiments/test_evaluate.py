@@ -125,3 +125,15 @@ def test_every_model_condition_names_a_search():
     assert evaluation.search_settings("fast").fast_start == "learned"
     assert evaluation.search_settings("fast_from_zero").fast_start == "zero"
     assert evaluation.search_settings("fast_from_random").fast_start == "random"
+
+
+def test_a_study_with_the_error_regression_says_so_in_its_summary(model_dir, tmp_path):
+    from toolsense.perception.error_regression import RegressionSettings
+
+    settings = EvaluateSettings(world_preset="tiny", regression=RegressionSettings(every=10, iterations=3))
+    summary = evaluate(model_dir, tmp_path, SPECS[:1], ("fast",), workers=1, settings=settings)
+    record = json.loads((tmp_path / "fast" / f"{SPECS[0].stem}.json").read_text())
+    assert record["regression_settings"]["every"] == 10 and record["regressions"]
+    assert [json.loads(entry)["iterations"] for entry in summary["conditions"]["fast"]["rests_on"]["regression"]] == [3]
+    plain = evaluate(model_dir, tmp_path / "plain", SPECS[:1], ("fast",), workers=1, settings=TINY)
+    assert plain["conditions"]["fast"]["rests_on"]["regression"] == []

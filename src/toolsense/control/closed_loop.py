@@ -10,7 +10,9 @@ One trial (paper, Sec. III-B and IV-B):
 4. motion generation at 10 Hz: every step the live observation is mixed with the network's own
    prediction at the generation feedback rate (the paper's 0.8, 20 % live data; a model setting
    and ``LoopSettings.generation_feedback_rate``), the MTRNN steps once, and
-   the predicted joint angles, gripper opening and grip strength are sent to the robot;
+   the predicted joint angles, gripper opening and grip strength are sent to the robot
+   (``LoopSettings.regression``, off as in the paper: Cs(0) is searched again every few steps over
+   all sensed so far, ``toolsense.perception.error_regression``);
 5. the four-stage judge scores the trial.
 
 How the network's state enters the motion part (the paper does not say): from the Cs(0) found,
