@@ -461,7 +461,8 @@ def evaluate(
     trials: str = typer.Option("trained", help="trained | untrained | comma-separated ingredient names"),
     seeds: int = typer.Option(2, min=1, max=1000, help="seeds per ingredient and amount"),
     conditions: str = typer.Option("fast,random", help="per condition: fast | paper (latent search) | fast_from_zero | "
-                                   "fast_from_random (the fast search not started at the learned codes) | random (a "
+                                   "fast_from_random (the fast search not started at the learned codes) | nearest (the "
+                                   "learned code that explains the stirring best, unrefined) | random (a "
                                    "training Cs(0) drawn at random: the chance baseline) | mean (the mean latent) | "
                                    "demonstrator (the scripted ceiling)"),
     preset: str = typer.Option("quick", help="world preset"),

@@ -80,6 +80,17 @@ def test_mean_mode_ignores_what_was_sensed(trained):
     assert first.iterations == 0 and first.loss > 0
 
 
+def test_nearest_mode_plays_the_best_explaining_learned_code_unrefined(trained):
+    model, sequences = trained
+    table = model.initial_slow_states()
+    truth = 0.75 * table[2] + 0.25 * table[0]  # between two codes: ``fast`` would refine toward it
+    result = search_latent(model, generated_from(model, truth, sequences[2], steps=20), SearchSettings(mode="nearest"))
+    assert result.iterations == 0 and result.mode == "nearest"
+    np.testing.assert_array_equal(result.slow_state, table[result.nearest_training].numpy())
+    assert result.loss == pytest.approx(float(result.training_losses.min()), rel=1e-3)
+    assert result.nearest_training in (0, 2, 4, 6)
+
+
 def test_random_mode_plays_a_training_sequences_own_code_drawn_by_the_generator(trained):
     """The chance baseline: a learned Cs(0), whichever the generator draws, whatever was sensed."""
     model, sequences = trained

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from ..perception import SearchSettings
     from ..perception.error_regression import RegressionSettings
 
-CONDITIONS = ("fast", "fast_from_zero", "fast_from_random", "paper", "random", "mean", "demonstrator")
+CONDITIONS = ("fast", "fast_from_zero", "fast_from_random", "paper", "nearest", "random", "mean", "demonstrator")
 
 
 def search_settings(condition: str, sensor_balance: str = "sum") -> SearchSettings:
@@ -297,8 +297,9 @@ def slow_context_source(condition: str) -> str:
     """Where a condition's Cs(0) comes from, in words: what its row of a study rests on."""
     if condition == "demonstrator":
         return "none: the scripted demonstrator's plan, from ground truth"
-    if condition in ("random", "mean"):
-        return {"random": "a training sequence's, drawn at random", "mean": "the mean of the training codes"}[condition]
+    if condition in ("random", "mean", "nearest"):
+        return {"random": "a training sequence's, drawn at random", "mean": "the mean of the training codes",
+                "nearest": "the learned code that explains the stirring best, unrefined"}[condition]
     search = search_settings(condition)
     start = {"learned": "the learned codes that explain the stirring best", "zero": "Cs(0) = 0",
              "random": "random points in the codes' box"}[search.fast_start]

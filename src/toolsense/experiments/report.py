@@ -18,6 +18,7 @@ CONDITION_NAMES = {
     "fast_from_zero": "active perception (fast search from Cs(0) = 0)",
     "fast_from_random": "active perception (fast search from random points)",
     "paper": "active perception (paper search)",
+    "nearest": "active perception (the best-explaining learned code, unrefined)",
     "random": "no active perception (Cs(0) of a training sequence drawn at random)",
     "mean": "no active perception (Cs(0) = mean of the training latents, no demonstrated motion)",
     "demonstrator": "scripted demonstrator (the ceiling)",

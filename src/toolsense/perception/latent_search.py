@@ -13,6 +13,9 @@ over the active perception steps with respect to Cs(0) alone. Two modes:
   improving for ``fast_patience`` iterations. Ten numbers and a smooth loss suit a quasi-Newton
   method: on two training episodes' stirring L-BFGS settled in 0.38 s where Adam took 1.3 s
   (``benchmarks/perception_speed.py``);
+- ``nearest``: no refinement, Cs(0) = the learned code that explains the observations best (the
+  ``fast`` search's first candidate as it is): a demonstrated motion, played as it was learned,
+  where a refined code between the learned ones plays a blend of them;
 - ``random``: no search either, Cs(0) = the learned Cs(0) of one training sequence drawn uniformly
   by the caller's generator — the baseline *without* active perception that still plays a real
   demonstrated motion, so it takes the right tool about as often as chance;
@@ -40,7 +43,7 @@ import torch
 from ..errors import ToolsenseError
 from ..model.trained import TrainedModel
 
-MODES = ("paper", "fast", "random", "mean")
+MODES = ("paper", "fast", "nearest", "random", "mean")
 FAST_OPTIMIZERS = ("lbfgs", "adam")
 FAST_STARTS = ("learned", "zero", "random")
 SENSOR_BALANCES = ("sum", "per_modality")
@@ -156,9 +159,12 @@ def search_latent(model: TrainedModel, observations: np.ndarray, settings: Searc
     with torch.no_grad():
         training_losses = model.perception_losses(table, target, weights).cpu().numpy()
     slow = table.shape[1]
-    if settings.mode in ("mean", "random"):
+    if settings.mode in ("mean", "random", "nearest"):
         drawn = None
-        if settings.mode == "random":
+        if settings.mode == "nearest":
+            best = int(np.argmin(training_losses))
+            chosen = table[best:best + 1]
+        elif settings.mode == "random":
             if rng is None:
                 raise SearchError("search settings: mode 'random' needs a generator (rng) to draw with")
             drawn = int(rng.integers(table.shape[0]))
