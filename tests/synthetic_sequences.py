@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from toolsense.model.config import CAEConfig
 from toolsense.model.sequences import SequenceArrays
@@ -42,3 +43,10 @@ def two_families(cae: CAEConfig, per_family: int = 4, length: int = 40
     """``per_family`` sequences of each family, families alternating."""
     return [synthetic_sequence(family, repetition, length, cae)
             for repetition in range(per_family) for family in (0, 1)]
+
+
+def generated_from(model, slow_state: torch.Tensor, first_datum_of, steps: int) -> np.ndarray:
+    """The closed-loop (feedback 1.0) sequence the network produces from ``slow_state``."""
+    io = model.io_matrix(first_datum_of)[:steps]
+    predictions = model.rollout(slow_state[None], io, feedback_rate=1.0).predictions[0].detach().numpy()
+    return np.concatenate([io[:1], predictions[: steps - 1]])

@@ -6,27 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from synthetic_sequences import two_families
-from toolsense.model.presets import preset
-from toolsense.model.training import train_model
+from synthetic_sequences import generated_from
 from toolsense.perception import SearchError
 from toolsense.perception.error_regression import RegressionSettings, error_dimensions, regress_latent
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    torch.set_num_threads(1)
-    config = preset("tiny")
-    sequences = two_families(config.model.cae)
-    model = train_model(sequences, config, tmp_path_factory.mktemp("model"))
-    return model, sequences
-
-
-def generated_from(model, slow_state: torch.Tensor, first_datum_of, steps: int) -> np.ndarray:
-    """The closed-loop (feedback 1.0) inputs the network gives itself from ``slow_state``."""
-    io = model.io_matrix(first_datum_of)[:steps]
-    predictions = model.rollout(slow_state[None], io, feedback_rate=1.0).predictions[0].detach().numpy()
-    return np.concatenate([io[:1], predictions[: steps - 1]])
 
 
 def test_a_regression_moves_a_wrong_code_toward_the_one_that_made_the_history(trained):
