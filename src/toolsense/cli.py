@@ -380,7 +380,7 @@ def run(
     amount: Optional[float] = typer.Option(None, help="ml or blocks; default: the largest listed"),
     seed: int = typer.Option(0, min=0, help="trial seed"),
     preset: str = typer.Option("quick", help="world preset"),
-    search: str = typer.Option("fast", help="latent search: fast | paper"),
+    search: str = typer.Option("fast", help="latent search: fast | paper | nearest (the best-explaining learned code, unrefined)"),
     out: Path = typer.Option(Path("runs/trials"), help="folder for the trial JSON (and video)"),
     video: Optional[Path] = typer.Option(None, help="also write a video of the trial (mp4 or gif)"),
     ingredients_file: Optional[Path] = typer.Option(None, "--ingredients", help="extra ingredient file (TOML)"),
