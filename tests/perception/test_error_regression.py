@@ -52,7 +52,7 @@ def test_the_schedule_and_bad_settings(trained):
     assert RegressionSettings.from_fields({"every": 4}).every == 4
     for fields, name in (({"every": 0}, "every"), ({"iterations": 1.5}, "iterations"), ({"first_step": 0}, "first_step"),
                          ({"window": 0}, "window"), ({"feedback_rate": 1.2}, "feedback_rate"),
-                         ({"max_change": 0}, "max_change"), ({"often": 1}, "often")):
+                         ({"max_change": 0}, "max_change"), ({"with_motor": 1}, "with_motor"), ({"often": 1}, "often")):
         with pytest.raises(SearchError, match=name):
             RegressionSettings.from_fields(fields)
     model, _ = trained

@@ -3,5 +3,5 @@
 from .error_regression import RegressionResult, RegressionSettings, regress_latent
 from .latent_search import MODES, SENSOR_BALANCES, SearchError, SearchResult, SearchSettings, search_latent, sensor_weights
 
-__all__ = ["MODES", "RegressionResult", "RegressionSettings", "regress_latent", "SENSOR_BALANCES", "SearchError", "SearchResult", "SearchSettings", "search_latent",
-           "sensor_weights"]
+__all__ = ["MODES", "SENSOR_BALANCES", "RegressionResult", "RegressionSettings", "SearchError", "SearchResult",
+           "SearchSettings", "regress_latent", "search_latent", "sensor_weights"]

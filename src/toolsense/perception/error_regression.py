@@ -53,6 +53,8 @@ class RegressionSettings:
             raise SearchError(f"regression settings: field 'window': expected a positive integer or None, got {self.window!r}")
         if self.feedback_rate is not None and not 0.0 <= self.feedback_rate <= 1.0:
             raise SearchError(f"regression settings: field 'feedback_rate': must be within [0, 1], got {self.feedback_rate!r}")
+        if not isinstance(self.with_motor, bool):
+            raise SearchError(f"regression settings: field 'with_motor': expected true or false, got {self.with_motor!r}")
         if self.max_change is not None and not self.max_change > 0:
             raise SearchError(f"regression settings: field 'max_change': must be positive, got {self.max_change!r}")
 
