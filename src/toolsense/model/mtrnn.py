@@ -131,14 +131,16 @@ class MTRNN(nn.Module):
     def perception_losses(self, candidate_slow_states: Tensor, observations: Tensor,
                           sensor_indices: tuple[int, ...] | Tensor,
                           feedback_rate: float | None = None,
-                          sensor_weights: tuple[float, ...] | None = None) -> Tensor:
+                          sensor_weights: tuple[float, ...] | None = None,
+                          step_weights: Tensor | None = None) -> Tensor:
         """Eq. 8 for K candidate Cs(0) at once: (K,) losses, differentiable w.r.t. the candidates.
 
         ``observations`` (L, io) or (K, L, io) are T(0) .. T(t_ap) of the active perception part
         (pass the first t_ap + 1 frames); only the sensor dimensions enter the error, the feedback
         rate defaults to the perception rate (1.0, closed loop), and the weights are frozen (no
         gradient flows to them, so the backward pass skips the weight-gradient product).
-        ``sensor_weights`` scales each listed dimension's squared error (default 1: Eq. 8 as published).
+        ``sensor_weights`` scales each listed dimension's squared error (default 1: Eq. 8 as published);
+        ``step_weights`` (1 or K, L) that of predicting each datum (default 1: every step counts).
         """
         rate = self.config.feedback_rate_perception if feedback_rate is None else feedback_rate
         count = candidate_slow_states.shape[0]
@@ -148,8 +150,10 @@ class MTRNN(nn.Module):
         mask = torch.zeros(self.io_size, dtype=observations.dtype, device=observations.device)
         mask[torch.as_tensor(sensor_indices, dtype=torch.long, device=mask.device)] = (
             1.0 if sensor_weights is None else torch.as_tensor(sensor_weights, dtype=mask.dtype, device=mask.device))
+        if step_weights is not None:
+            step_weights = step_weights.expand(count, -1)
         return sequence_losses(self.weight.detach(), self.bias.detach(), self.time_constants,
-                               candidate_slow_states, observations, rate, mask,
+                               candidate_slow_states, observations, rate, mask, step_weights,
                                scratch=self._scratch)
 
 

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..model.mtrnn import sequence_losses
 from ..model.trained import TrainedModel
 from .latent_search import SearchError
 
@@ -100,20 +99,17 @@ def regress_latent(model: TrainedModel, history: np.ndarray | torch.Tensor, slow
     rows = torch.as_tensor(history, dtype=torch.float32, device=model.device)
     if rows.ndim != 2 or rows.shape[1] != model.config.model.io_size or rows.shape[0] < 2:
         raise SearchError(f"history: expected (steps >= 2, {model.config.model.io_size}), got {tuple(rows.shape)}")
-    mtrnn = model.mtrnn
-    mask = torch.zeros(mtrnn.io_size, dtype=torch.float32, device=model.device)
-    mask[list(error_dimensions(model, settings.with_motor))] = 1.0
+    dimensions = error_dimensions(model, settings.with_motor)
     step_weights = None
     if settings.window is not None and settings.window < rows.shape[0] - 1:
         step_weights = torch.zeros(1, rows.shape[0], dtype=torch.float32, device=model.device)
         step_weights[0, rows.shape[0] - settings.window:] = 1.0
-    targets = rows[None]
     start = torch.as_tensor(np.asarray(slow_state, dtype=np.float32)[None], device=model.device)
     candidate = start.clone().requires_grad_(True)
 
-    def loss() -> torch.Tensor:
-        return sequence_losses(mtrnn.weight.detach(), mtrnn.bias.detach(), mtrnn.time_constants, candidate,
-                               targets, feedback_rate, mask, step_weights)[0]
+    def loss() -> torch.Tensor:  # Eq. 8 at the given rate: weights frozen, only ``dimensions`` compared
+        return model.mtrnn.perception_losses(candidate, rows, dimensions, feedback_rate,
+                                             step_weights=step_weights)[0]
 
     with torch.no_grad():
         before = float(loss())
