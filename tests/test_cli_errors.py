@@ -96,3 +96,9 @@ def test_bad_regression_settings_are_refused_before_any_trial(value, says):
     result = CliRunner().invoke(app, ["evaluate", *STOPS_EARLY[("evaluate",)], "--regression", value])
     assert result.exit_code == 2, result.output
     assert says in result.output and "--regression" in result.output and "Traceback" not in result.output
+
+
+def test_an_unknown_line_up_source_is_refused_before_any_trial():
+    result = CliRunner().invoke(app, ["evaluate", *STOPS_EARLY[("evaluate",)], "--line-up", "oracle"])
+    assert result.exit_code == 2, result.output
+    assert "--line-up" in result.output and "camera, simulator" in result.output and "Traceback" not in result.output

@@ -293,7 +293,9 @@ def train(
     motor_source: Optional[str] = typer.Option(None, help="motor values: command (the joint targets sent) | observed "
                                                "(the measured angles); default: the preset's (command)"),
     motor_space: Optional[str] = typer.Option(None, help="arm motor values: joints (the joint angles) | grip_pose "
-                                              "(the grip point's pose, joints by IK); default: the preset's (joints)"),
+                                              "(the grip point's pose, joints by IK) | slide_frame (that pose seen from the "
+                                              "turner's slide, lined up with the block in the loop); "
+                                              "default: the preset's (joints)"),
     mtrnn_learning_rate: Optional[float] = typer.Option(None, help="MTRNN learning rate (default: the preset's)"),
     mtrnn_final_learning_rate: Optional[float] = typer.Option(
         None, help="anneal the MTRNN learning rate along a half cosine to this (default: the preset's, constant)"),
@@ -478,6 +480,8 @@ def evaluate(
     figures: bool = typer.Option(False, "--figures", help="also OUT/<condition>/<stem>.png per valid trial run now "
                                  "(demonstrator included): camera frames at the stage changes, sensor traces, search "
                                  "loss, verdict; trials already recorded get none; records are unchanged"),
+    line_up: str = typer.Option("camera", help="a slide_frame model's slide lined up with the blocks the head camera "
+                                "sees (camera) or with their true poses (simulator: a privileged ceiling)"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
@@ -485,6 +489,10 @@ def evaluate(
     from .world import world_preset
 
     _check_sensor_balance(sensor_balance)
+    from .control.closed_loop import LINE_UP_SOURCES
+
+    if line_up not in LINE_UP_SOURCES:
+        _fail(f"--line-up: expected one of {', '.join(LINE_UP_SOURCES)}, got {line_up!r}")
     regression_settings = None
     if regression is not None:
         from .perception.error_regression import RegressionSettings
@@ -500,7 +508,7 @@ def evaluate(
     load_model(model)  # refuse a bad model folder here, not in every worker
     specs = default_trials(trials, seeds, file)
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
-                                sensor_balance=sensor_balance, regression=regression_settings)
+                                sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

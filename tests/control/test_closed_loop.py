@@ -6,7 +6,9 @@ is not expected to succeed: these tests check the mechanics, determinism and ref
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -18,6 +20,7 @@ from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings, M
 from toolsense.perception import SearchSettings
 from toolsense.perception.error_regression import RegressionSettings
 from toolsense.world import Kitchen, default_catalogue
+from toolsense.world.layout import KitchenLayout
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +119,6 @@ def test_the_gripper_latches_closed_until_the_prediction_clearly_opens(setup, mo
 
 
 def test_the_motor_rows_are_the_commands_sent_or_the_measured_angles_as_the_model_was_trained(setup):
-    import dataclasses
 
     from toolsense.world.kitchen import Observation
 
@@ -207,3 +209,31 @@ def test_error_regression_re_runs_the_network_from_the_new_code_over_the_inputs_
     internal, prediction = generator._run(generator.slow_state, generator.inputs)
     assert generator.inputs.shape[0] == world.stir_steps + 6 and not generator.regressions
     assert torch.allclose(internal, generator.internal, atol=1e-6) and torch.allclose(prediction, generator.prediction, atol=1e-6)
+
+
+def test_a_slide_frame_model_lines_its_slide_up_with_the_block_and_leaves_grains_as_they_are(tmp_path):
+    model, world = tiny_trained_model(tmp_path, motor_space="slide_frame")
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5)))
+    catalogue = default_catalogue()
+    bread = loop.run(Kitchen(catalogue["bread"], 1, world), seed=2, keep_arrays=True)
+    frame = bread.slide_frame
+    assert frame is not None and math.hypot(frame["offset_x"], frame["offset_y"]) < KitchenLayout().pot_radius
+    assert (frame["offset_x"], frame["offset_y"], frame["yaw_deg"]) != (0.0, 0.0, 0.0)
+    assert np.all(np.isfinite(bread.arrays["command"]))
+    again = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5))).run(
+        Kitchen(catalogue["bread"], 1, world), seed=2, keep_arrays=True)
+    assert again.slide_frame == frame
+    np.testing.assert_array_equal(again.arrays["command"], bread.arrays["command"])
+    rice = loop.run(Kitchen(catalogue["rice"], 300, world), seed=2)
+    assert rice.slide_frame == {"offset_x": 0.0, "offset_y": 0.0, "yaw_deg": 0.0, "stretch": 1.0,
+                                "line_up": "camera", "blocks_seen": 0}  # a bed of grains: no block seen
+    assert frame["line_up"] == "camera" and frame["blocks_seen"] == 1
+    truth = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5), line_up="simulator")).run(
+        Kitchen(catalogue["bread"], 1, world), seed=2).slide_frame
+    assert truth["line_up"] == "simulator" and truth["stretch"] != 1.0
+    with pytest.raises(LoopError, match="line_up"):
+        LoopSettings(line_up="oracle")
+    posed = dataclasses.replace(model, config=dataclasses.replace(
+        model.config, model=dataclasses.replace(model.config.model, motor_space="grip_pose")))
+    assert ClosedLoop(posed, LoopSettings(search=SearchSettings(fast_max_iterations=5))).run(
+        Kitchen(catalogue["bread"], 1, world), seed=2).slide_frame is None

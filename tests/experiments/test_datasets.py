@@ -99,3 +99,43 @@ def test_a_clean_demonstration_records_no_executed_commands(tmp_path):
     path = write_episode(tmp_path / "bread_1_rep0.h5", episode)
     assert read_episode(path, images=False).executed is None
     assert load_sequences(tmp_path, world.image_height, world.image_width, "command")[0].motor_input is None
+
+
+def test_a_turner_episode_on_a_block_is_seen_from_its_own_slide_and_a_ladle_episode_as_it_is():
+    import math
+
+    from toolsense.experiments.datasets import demonstrated_slide_frame
+
+    layout = KitchenLayout()
+    slide = {"tool": "turner", "target_body": 1, "approach_x": 0.49, "approach_y": -0.12, "yaw_deg": 30.0,
+             "end_x": 0.46, "end_y": -0.068}
+    frame = demonstrated_slide_frame(layout, slide)
+    assert frame.stretch == pytest.approx(math.hypot(0.03, 0.052) / 0.07)
+    assert frame.offset == pytest.approx((0.49 - layout.pot_center[0], -0.12 - layout.pot_center[1]))
+    assert frame.yaw == pytest.approx(math.radians(30.0))
+    assert demonstrated_slide_frame(layout, {**slide, "tool": "ladle"}).identity
+    assert demonstrated_slide_frame(layout, {**slide, "target_body": None}).identity
+    assert demonstrated_slide_frame(layout, {}).identity
+
+
+def test_a_slide_frame_sequence_frames_the_motion_part_only(tmp_path):
+    import dataclasses
+
+    from toolsense.control.motor_space import frame_weight, to_slide_frame
+    from toolsense.experiments.datasets import demonstrated_slide_frame
+
+    world = world_preset("tiny").replace(stir_steps=10, motion_steps=4)
+    episode, _ = record_episode(Kitchen(default_catalogue()["bread"], 1, world), seed=0, planner=still)
+    slide = {"tool": "turner", "target_body": 0, "approach_x": 0.49, "approach_y": -0.12, "yaw_deg": 30.0,
+             "end_x": 0.46, "end_y": -0.068}
+    episode = dataclasses.replace(episode, meta=dataclasses.replace(episode.meta, demonstrator=slide))
+    write_episode(tmp_path / "bread_1_rep0.h5", episode)
+    posed = load_sequences(tmp_path, world.image_height, world.image_width, "command", "grip_pose")[0]
+    framed = load_sequences(tmp_path, world.image_height, world.image_width, "command", "slide_frame")[0]
+    np.testing.assert_array_equal(framed.joints[:10], posed.joints[:10])
+    ik = ArmIK(KitchenLayout())
+    frame = demonstrated_slide_frame(ik.layout, slide)
+    command = read_episode(tmp_path / "bread_1_rep0.h5", images=False).command
+    weights = [frame_weight(ik.layout, ik.forward(row[:6]), row[6]) for row in command[9:-1]]  # the row before
+    expected = [pose_vector(to_slide_frame(ik.layout, ik.forward(row[:6]), frame, w)) for row, w in zip(command[10:], weights)]
+    np.testing.assert_allclose(framed.joints[10:, :6], np.array(expected), atol=1e-6)

@@ -48,7 +48,15 @@ from ..world.kinematics import ArmIK
 from ..world.kitchen import Kitchen, Observation
 from ..world.layout import KitchenLayout
 from ..world.truth import KitchenTruth
-from .motor_space import joint_targets, motor_values
+from ..world.ingredients import Kind
+from ..world.kinematics import IKError
+from .block_finder import CameraGeometry, empty_pot_view, find_blocks
+from .demonstrator import block_slide, slide_under
+from .motor_space import SlideFrame, joint_targets, motor_values, slide_frame_of
+
+
+LINE_UP_STREAM = 0x511DE  # `ClosedLoop.line_up`'s generator: the trial's seed and this stream
+LINE_UP_SOURCES = ("camera", "simulator")
 
 
 class LoopError(ToolsenseError, ValueError):
@@ -74,6 +82,15 @@ class LoopSettings:
     # Cs(0) searched again while the motion runs (``toolsense.perception.error_regression``); None:
     # once, over the stirring, as the paper does
     regression: RegressionSettings | None = None
+    # where a ``slide_frame`` model's slide is lined up from (`ClosedLoop.line_up`): "camera", the
+    # blocks the head camera sees (`toolsense.control.block_finder`), or "simulator", their true
+    # poses (a privileged view: the frame's ceiling)
+    line_up: str = "camera"
+
+    def __post_init__(self) -> None:
+        if self.line_up not in LINE_UP_SOURCES:
+            raise LoopError(f"loop settings: field 'line_up': must be one of {', '.join(LINE_UP_SOURCES)}, "
+                            f"got {self.line_up!r}")
 
 
 @dataclass
@@ -108,6 +125,9 @@ class TrialRecord:
     # before and after, and the largest jump of a predicted motor value it caused (scaled units)
     regressions: list[dict[str, float]] | None = None
     final_slow_state: list[float] | None = None  # the Cs(0) in force at the end (regression only)
+    # a ``slide_frame`` model's frame for the motion (`SlideFrame.to_dict`), where it was lined up
+    # from (``LoopSettings.line_up``) and how many blocks the camera saw; None for other motor spaces
+    slide_frame: dict[str, float] | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
@@ -138,6 +158,8 @@ class ClosedLoop:
         self.motor_space = config.motor_space
         self._closed = False  # the gripper latch (see ``LoopSettings.close_below``)
         self._arm_ik: ArmIK | None = None  # for a ``grip_pose`` motor space: the one `use_layout` chose
+        self._frame = SlideFrame()  # a ``slide_frame`` motor space's frame: `line_up` sets it for the motion
+        self._blocks_seen: int | None = None  # how many blocks the camera saw when it did
 
     def check_world(self, config: WorldConfig) -> None:
         """Refuse a world whose camera the model's CAE cannot take (``LoopError``, one line)."""
@@ -152,17 +174,21 @@ class ClosedLoop:
         if self.motor_space != "joints" and (self._arm_ik is None or self._arm_ik.layout != layout):
             self._arm_ik = ArmIK(layout)
 
-    def io_rows(self, observations: list[Observation], commands: list[np.ndarray]) -> np.ndarray:
+    def io_rows(self, observations: list[Observation], commands: list[np.ndarray],
+                before: np.ndarray | None = None) -> np.ndarray:
         """The (T, io) matrix in the model's layout: CAE features and scaled data.
 
         ``commands[t]`` is the action in force when ``observations[t]`` was taken; the motor
         values are those commands' joints and opening, or the measured ones, as the model was
-        trained (``ModelConfig.motor_source``).
+        trained (``ModelConfig.motor_source``); ``before``, the one in force before ``commands[0]``
+        (a slide frame weighs each row by the one before it, `motor_values`).
         """
         motor = (np.stack([c[:7] for c in commands]) if self.model.config.model.motor_source == "command"
                  else np.stack([o.joints for o in observations]))
         blocks = {
-            "motor": motor_values(self._arm_ik, motor, self.motor_space),
+            "motor": motor_values(self._arm_ik, motor, self.motor_space, self._frame,
+                                  None if before is None or self.model.config.model.motor_source != "command"
+                                  else np.asarray(before)[:7]),
             "grip": np.stack([o.grip for o in observations]),
             "force": np.stack([o.force for o in observations]),
             "tactile": np.stack([o.tactile for o in observations]),
@@ -172,13 +198,14 @@ class ClosedLoop:
             blocks["image"] = self.model.encode_images(images)
         return assemble_io(self.io_layout, self.model.normalizer, blocks)
 
-    def action_from(self, prediction: torch.Tensor, previous_arm: np.ndarray) -> np.ndarray:
+    def action_from(self, prediction: torch.Tensor, previous: np.ndarray) -> np.ndarray:
         """The robot command from the network's IO prediction: joints, opening, grip in data units.
 
-        ``previous_arm``: the arm joint targets in force, where inverse kinematics starts from
-        when the model's motor space is the grip pose."""
+        ``previous``: the command in force (its arm joint targets, and its opening), where
+        inverse kinematics starts from when the model's motor space is a pose, and what weighs
+        a slide frame."""
         values = self.model.split_io(prediction[0])
-        motor = joint_targets(self._arm_ik, values["motor"], self.motor_space, previous_arm)
+        motor = joint_targets(self._arm_ik, values["motor"], self.motor_space, previous, self._frame)
         grip = values["grip"]
         opening = motor[6:7].copy()
         if self.settings.close_below is not None:
@@ -196,13 +223,46 @@ class ClosedLoop:
         stirring, stirring_commands = self._stir(kitchen, seed)
         observed, search = self.perceive(kitchen, seed, stirring, stirring_commands)
         kitchen.remove_spatula()  # the gap
+        self.line_up(kitchen, seed)
         motion = self._generate_motion(kitchen, search.slow_state, observed, keep_arrays)
         return self._record(kitchen, seed, search, observed, stirring, motion)
 
     def prepare(self, kitchen: Kitchen) -> None:
-        """Before a trial's stirring: the gripper latch open, the arm of this kitchen's layout."""
+        """Before a trial's stirring: the gripper latch open, the arm of this kitchen's layout,
+        no slide frame (the stirring is seen as it is)."""
         self._closed = False
+        self._frame = SlideFrame()
         self.use_layout(kitchen.layout)
+
+    def line_up(self, kitchen: Kitchen, seed: int) -> SlideFrame:
+        """Before the motion part of a ``slide_frame`` model: the frame of the slide a cook would
+        make under a block as it now lies (`slide_under`, the demonstrator's choice, at its natural
+        variation's seed), which the network's slide is then lined up with.
+
+        The blocks are those the head camera sees (`find_blocks`), or with ``LoopSettings.line_up``
+        "simulator" their true poses. No block seen (a bed of grains, a liquid), or none that a
+        turner could slide under: no frame, the motion as generated."""
+        self._frame, self._blocks_seen = SlideFrame(), None
+        if self.motor_space != "slide_frame":
+            return self._frame
+        rng = np.random.default_rng([int(seed), LINE_UP_STREAM])
+        try:
+            if self.settings.line_up == "simulator":
+                if kitchen.ingredient.kind is not Kind.BLOCK:
+                    return self._frame
+                _, start, end, yaw = block_slide(kitchen, rng)
+            else:
+                seen = find_blocks(kitchen.render(), empty_pot_view(kitchen), CameraGeometry.of(kitchen), kitchen.layout)
+                self._blocks_seen = len(seen)
+                if not seen:
+                    return self._frame
+                size = np.median(np.array([block.size for block in seen]), axis=0)
+                _, start, end, yaw = slide_under(kitchen.layout, np.array([block.position for block in seen]),
+                                                 np.array([block.yaw for block in seen]), (float(size[0]), float(size[1])), rng)
+        except IKError:
+            return self._frame
+        self._frame = slide_frame_of(kitchen.layout, (float(start[0]), float(start[1])), (float(end[0]), float(end[1])), yaw)
+        return self._frame
 
     def perceive(self, kitchen: Kitchen, seed: int, stirring: list[Observation],
                  commands: list[np.ndarray]) -> tuple[np.ndarray, SearchResult]:
@@ -227,7 +287,7 @@ class ClosedLoop:
         motion = _Motion(TrialMonitor(KitchenTruth(kitchen), self.settings.judge), kept=keep_arrays)
         for _ in range(kitchen.config.motion_steps):
             tick = time.perf_counter()
-            action = generator.command(kitchen.command[:6])
+            action = generator.command(kitchen.command[:7])
             motion.seconds += time.perf_counter() - tick
             observation = kitchen.step(action)
             motion.monitor.observe()
@@ -275,6 +335,8 @@ class ClosedLoop:
             regression_settings=None if self.settings.regression is None else asdict(self.settings.regression),
             regressions=motion.regressions,
             final_slow_state=None if motion.regressions is None else [float(v) for v in motion.slow_state],
+            slide_frame=({**self._frame.to_dict(), "line_up": self.settings.line_up, "blocks_seen": self._blocks_seen}
+                         if self.motor_space == "slide_frame" else None),
             arrays=arrays,
         )
 
@@ -299,6 +361,7 @@ class MotionGenerator:
         self.inputs = torch.as_tensor(observed[:stir_steps], dtype=torch.float32, device=loop.model.device)
         self.internal, self.prediction = self._run(self.slow_state, self.inputs)
         self.sensed = 0  # motion steps observed
+        self._before: np.ndarray | None = None  # the command in force before the last one observed
         self.regressions: list[dict[str, float]] = []
 
     def _run(self, slow_state: np.ndarray, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -316,19 +379,20 @@ class MotionGenerator:
                 prediction = mtrnn.prediction(internal)
         return internal, prediction
 
-    def command(self, previous_arm: np.ndarray) -> np.ndarray:
-        """The next robot command (8,); ``previous_arm``: the arm joint targets in force."""
-        return self.loop.action_from(self.prediction, previous_arm)
+    def command(self, previous: np.ndarray) -> np.ndarray:
+        """The next robot command (8,); ``previous``: the command in force (arm joint targets and opening)."""
+        return self.loop.action_from(self.prediction, previous)
 
     def observe(self, observation: Observation, command: np.ndarray) -> None:
         """The step's observation and the command it was taken under (the kitchen's, as sent)."""
         loop = self.loop
         mtrnn = loop.model.mtrnn
         with torch.no_grad():
-            live = torch.as_tensor(loop.io_rows([observation], [command]), dtype=torch.float32,
+            live = torch.as_tensor(loop.io_rows([observation], [command], self._before), dtype=torch.float32,
                                    device=loop.model.device)
             self.internal = mtrnn.step(self.internal, mix_feedback(self.prediction, live, loop.generation_rate))
             self.prediction = mtrnn.prediction(self.internal)
+        self._before = command
         self.sensed += 1
         settings = loop.settings.regression
         if settings is None:

@@ -40,6 +40,7 @@ from ..world.ingredients import Kind
 from ..world.kinematics import ArmIK, IKError, Pose
 from ..world.judge import StageRecord, TrialMonitor
 from ..world.kitchen import Kitchen, Observation
+from ..world.layout import KitchenLayout
 from ..world.tools import LEVEL_TILT, TURNER_BLADE
 from ..world.truth import LOCATIONS, KitchenTruth
 from .scripted import (Segment, ScoopSettings, SlideSettings, grip_pose_for_tool, hold, ladle_scoop, ladle_second_pass,
@@ -147,13 +148,23 @@ def block_slide(kitchen: Kitchen, rng: np.random.Generator, rank: int = 0,
     fails the same way). The slide ends with the tip at the far
     wall, which stops the block so the blade gets under it.
     """
-    lay = kitchen.layout
-    centre = np.array(lay.pot_center)
     positions = kitchen.ingredient_positions()
+    yaws = [yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{index}").id]) for index in range(len(positions))]
+    sx, sy, _ = kitchen.ingredient.block_size
+    return slide_under(kitchen.layout, positions, np.asarray(yaws), (sx, sy), rng, rank, slide, alternative)
+
+
+def slide_under(lay: KitchenLayout, positions: np.ndarray, yaws: np.ndarray, block_size: tuple[float, float],
+                rng: np.random.Generator, rank: int = 0, slide: SlideSettings = SlideSettings(),
+                alternative: int = 0) -> tuple[int, np.ndarray, np.ndarray, float]:
+    """`block_slide` for blocks at ``positions`` (N, 3, world) turned by ``yaws`` (N,, rad) about
+    the vertical, each ``block_size`` (m, its x and y extents): from the simulator's poses or from
+    what a camera sees (`toolsense.control.block_finder`)."""
+    centre = np.array(lay.pot_center)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     on_bottom = np.flatnonzero(positions[:, 2] < positions[:, 2].min() + 0.01)
     length, width = TURNER_BLADE
-    sx, sy, _ = kitchen.ingredient.block_size
-    yaws = [yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{index}").id]) for index in range(len(positions))]
+    sx, sy = block_size
     # where the blade must not come down, only looked at when a landing there costs something
     cores = ([_rectangle(positions[index, :2], yaws[index], LANDING_CORE * sx / 2, LANDING_CORE * sy / 2)
               for index in range(len(positions))] if slide.landing_cost > 0 and len(positions) > 1 else None)

@@ -57,7 +57,7 @@ class PolicyStatesExecution:
         """(the demonstrator's command, the command sent) for ``step``."""
         target = self.plan[step]
         sent = target.copy()
-        policy = self.generator.command(self.kitchen.command[:6])
+        policy = self.generator.command(self.kitchen.command[:7])
         sent[ARM] = self.policy_share * policy[ARM] + (1.0 - self.policy_share) * target[ARM]
         return target, sent
 
@@ -94,6 +94,7 @@ class PolicyStatesPlanner:
         loop.check_world(kitchen.config)
         loop.prepare(kitchen)
         observed, search = loop.perceive(kitchen, self.seed, self._stirring, self._commands)
+        loop.line_up(kitchen, self.seed)
         plan, choices = self.demonstrator.plan(kitchen)  # after the search: the kitchen is as it was
         generator = MotionGenerator(loop, search.slow_state, observed, kitchen.config.stir_steps)
         description = choices.to_dict()

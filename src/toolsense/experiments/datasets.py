@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
-from ..control.motor_space import motor_values
+from ..control.motor_space import SlideFrame, motor_values, slide_frame_of
 from ..data.episodes import DatasetError, list_episodes, read_episode
 from ..data.images import ImageSizeError, fit_image_size
 from ..model.config import MOTOR_SOURCES, MOTOR_SPACES
@@ -22,7 +23,8 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
     ``motor_source`` (``ModelConfig.motor_source``): the motor values are the recorded commands
     (6 joint targets and the gripper opening) or the measured joint angles and opening;
     ``motor_space`` (``ModelConfig.motor_space``): the 6 arm values as joint angles or as the grip
-    pose they put the hand in (`toolsense.control.motor_space`). Each sequence's ``focus`` marks
+    pose they put the hand in (`toolsense.control.motor_space`), the motion part of a ``slide_frame``
+    space in the frame of the demonstrator's slide (`demonstrated_slide_frame`). Each sequence's ``focus`` marks
     the motion steps where the tool the episode's demonstrator took works in the pot
     (`work_in_pot`); episodes that do not name their tool get none. A recovery demonstration's
     perturbed commands (``Episode.executed``) become the sequence's ``motor_input`` when the motor
@@ -49,19 +51,38 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
         motor = episode.command[:, :7] if motor_source == "command" else obs["joints"]
         # a recovery demonstration: the network is fed the perturbed commands sent, asked for the corrections
         fed = episode.executed[:, :7] if motor_source == "command" and episode.executed is not None else None
+        frame = demonstrated_slide_frame(ik.layout, episode.meta.demonstrator)
+        stir = episode.meta.stir_steps
+
+        def in_space(values: np.ndarray) -> np.ndarray:
+            """The stirring as it is, the motion part in the slide frame of a ``slide_frame`` space."""
+            return np.concatenate([motor_values(ik, values[:stir], motor_space),
+                                   motor_values(ik, values[stir:], motor_space, frame, values[stir - 1])]).astype(np.float32)
+
         sequences.append(SequenceArrays(
             image=image,
-            joints=motor_values(ik, motor, motor_space).astype(np.float32),
+            joints=in_space(motor),
             grip=obs["grip"].astype(np.float32),
             force=obs["force"].astype(np.float32), tactile=obs["tactile"].astype(np.float32),
             ingredient=episode.meta.ingredient, amount=float(episode.meta.amount), name=path.stem,
             focus=focus,
-            motor_input=None if fed is None else motor_values(ik, fed, motor_space).astype(np.float32),
+            motor_input=None if fed is None else in_space(fed),
         ))
     lengths = {s.length for s in sequences}
     if len(lengths) > 1:
         raise DatasetError(f"{folder}: episodes differ in length ({sorted(lengths)}); train on one preset's data")
     return sequences
+
+
+def demonstrated_slide_frame(layout: KitchenLayout, demonstrator: dict) -> SlideFrame:
+    """The frame of the slide an episode's demonstrator made (its recorded choices): the turner
+    on a block slides from ``approach_x``, ``approach_y`` to ``end_x``, ``end_y`` heading
+    ``yaw_deg``; anything else, none."""
+    if demonstrator.get("tool") != "turner" or demonstrator.get("target_body") is None:
+        return SlideFrame()
+    return slide_frame_of(layout, (float(demonstrator["approach_x"]), float(demonstrator["approach_y"])),
+                          (float(demonstrator["end_x"]), float(demonstrator["end_y"])),
+                          math.radians(float(demonstrator["yaw_deg"])))
 
 
 def work_in_pot(ik: ArmIK, commands: np.ndarray, tool: str, stir_steps: int) -> np.ndarray:

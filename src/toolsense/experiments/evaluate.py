@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
@@ -65,6 +66,7 @@ class EvaluateSettings:
     entry_feedback_rate: float | None = None
     sensor_balance: str = "sum"  # Eq. 8's weighting of the modalities (``SearchSettings.sensor_balance``)
     regression: RegressionSettings | None = None  # Cs(0) searched again during the motion (``LoopSettings``)
+    line_up: str = "camera"  # a slide-frame model's slide lined up from the camera or the simulator (``LoopSettings``)
 
 
 def trial_specs(catalogue_names: list[str], amounts: dict[str, list[float]], seeds: list[int]) -> list[TrialSpec]:
@@ -114,7 +116,7 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
         loop = ClosedLoop(model, LoopSettings(search=search_settings(condition, settings.sensor_balance),
                                               generation_feedback_rate=settings.generation_feedback_rate,
                                               entry_feedback_rate=settings.entry_feedback_rate,
-                                              regression=settings.regression))
+                                              regression=settings.regression, line_up=settings.line_up))
         kitchen = Kitchen(ingredient, specs[0].amount,
                           world.replace(render=figures or model.config.model.modalities.image))
 
@@ -217,7 +219,8 @@ def _model_facts(model: Any, model_dir: str | Path) -> dict[str, Any]:
     """What the model conditions of a study rest on: the model's inputs, recipe and data."""
     config = model.config
     return {"path": str(model_dir), "encoder": config.model.cae.encoder, "modalities": config.model.modalities.label,
-            "motor_source": config.model.motor_source, "mtrnn_epochs": config.train.mtrnn_epochs,
+            "motor_source": config.model.motor_source, "motor_space": config.model.motor_space,
+            "mtrnn_epochs": config.train.mtrnn_epochs,
             "mtrnn_input_noise": config.train.mtrnn_input_noise,
             "mtrnn_input_noise_blocks": list(config.train.mtrnn_input_noise_blocks),
             "training_sequences": len(model.latent_codes)}
@@ -288,9 +291,17 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                                                               if d.get("generation_feedback_rate") is not None}),
                          # the error regression's settings (JSON), one entry per distinct setting; [] : none
                          "regression": sorted({json.dumps(d["regression_settings"], sort_keys=True) for d in valid
-                                               if d.get("regression_settings") is not None})},
+                                               if d.get("regression_settings") is not None}),
+                         # a slide-frame model's: where its slides were lined up from, and on how many trials
+                         "line_up": dict(sorted(Counter(d["slide_frame"]["line_up"] for d in valid
+                                                        if d.get("slide_frame") and not _identity_frame(d["slide_frame"])
+                                                        ).items()))},
         }
     return summary
+
+
+def _identity_frame(frame: dict[str, Any]) -> bool:
+    return (frame["offset_x"], frame["offset_y"], frame["yaw_deg"], frame["stretch"]) == (0.0, 0.0, 0.0, 1.0)
 
 
 def slow_context_source(condition: str) -> str:

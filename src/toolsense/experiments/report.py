@@ -69,6 +69,11 @@ def _tolerance_lines(summary: dict[str, Any]) -> list[str]:
     return lines + [""] if lines else []
 
 
+MOTOR_SPACE_WORDS = {
+    "joints": "joint angles", "grip_pose": "grip poses",
+    "slide_frame": "grip poses in the turner's slide frame (lined up from the simulator's block poses)"}
+
+
 def _rests_on(summary: dict[str, Any]) -> list[str]:
     """Per condition: where its Cs(0) came from, the feedback rate it generated with, and its served
     trials against the demonstrator's on the same worlds (when the study ran the demonstrator)."""
@@ -82,8 +87,9 @@ def _rests_on(summary: dict[str, Any]) -> list[str]:
     if model:
         noise = (f"input noise {model['mtrnn_input_noise']:g} on {', '.join(model['mtrnn_input_noise_blocks'])}"
                  if model["mtrnn_input_noise"] else "no input noise")
+        space = MOTOR_SPACE_WORDS.get(model.get("motor_space", "joints"), model.get("motor_space"))
         lines += [f"The model conditions ran `{model['path']}`: {model['encoder']} image features, "
-                  f"{model['modalities']}, {model['motor_source']} motor values, {noise}, "
+                  f"{model['modalities']}, {model['motor_source']} motor values as {space}, {noise}, "
                   f"{model['mtrnn_epochs']} MTRNN epochs on {model['training_sequences']} training sequences.", ""]
     lines += ["| condition | Cs(0) from | generation feedback rate | served / the demonstrator's on these worlds |",
               "|---|---|---|---|"]

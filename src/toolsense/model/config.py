@@ -30,7 +30,7 @@ IMAGE_ENCODERS: tuple[str, ...] = ("cae", "keypoints")
 IO_BLOCK_NAMES: tuple[str, ...] = ("image", "motor", "tactile", "force", "grip")
 """The IO layer's blocks in Table II's order (disabled modalities are left out of a model's)."""
 MOTOR_SOURCES: tuple[str, ...] = ("command", "observed")
-MOTOR_SPACES: tuple[str, ...] = ("joints", "grip_pose")
+MOTOR_SPACES: tuple[str, ...] = ("joints", "grip_pose", "slide_frame")
 OptimizerName = Literal["sgd", "adam"]
 
 
@@ -261,7 +261,9 @@ class ModelConfig:
     # "observed", the measured angles and opening (the paper's robot, whose stiff arm does not lag)
     motor_source: str = "command"
     # the arm's 6 values: "joints", the joint angles (as published), or "grip_pose", the grip
-    # point's position (m) and rotation vector (rad) from the upright hand, joints then by IK
+    # point's position (m) and rotation vector (rad) from the upright hand, joints then by IK, or
+    # "slide_frame", that pose seen from the turner's slide while it works in the pot (the loop lines
+    # the slide up with the block: toolsense.control.motor_space.SlideFrame)
     motor_space: str = "joints"
     # The training data's range of every motor, grip, force and tactile value maps to
     # [-scaled_bound, scaled_bound] (the paper: 0.9). The IO layer's outputs saturate toward +-1, so a

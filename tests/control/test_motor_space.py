@@ -1,0 +1,116 @@
+"""The slide frame: one slide seen the same from wherever the demonstrator made it, and back."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import toolsense  # noqa: F401
+from toolsense.control.motor_space import (REFERENCE_SLIDE_LENGTH, SlideFrame, frame_weight, from_slide_frame, joint_targets, motor_values,
+                                           slide_frame_of, to_slide_frame)
+from toolsense.control.scripted import pose_with_lowest_at
+from toolsense.world.kinematics import ArmIK, Pose, held_tool_point, pose_from_vector, pose_vector
+from toolsense.world.layout import KitchenLayout
+from toolsense.world.tools import LEVEL_TILT
+
+LAYOUT = KitchenLayout()
+DIG = LEVEL_TILT["turner"] + math.radians(-8.0)
+
+
+def _slide(start: np.ndarray, yaw: float, along: float) -> Pose:
+    """The turner's blade ``along`` metres into a slide from ``start`` heading ``yaw``, low in the pot."""
+    direction = np.array([-math.sin(yaw), math.cos(yaw)])
+    x, y = start + along * direction
+    return pose_with_lowest_at("turner", x, y, LAYOUT.pot_bottom_z, DIG, yaw)
+
+
+def _close(a: Pose, b: Pose) -> None:
+    np.testing.assert_allclose(a.position, b.position, atol=1e-9)
+    np.testing.assert_allclose(a.rotation, b.rotation, atol=1e-9)
+
+
+def _frame(start: np.ndarray, yaw: float, length: float):
+    direction = np.array([-math.sin(yaw), math.cos(yaw)])
+    end = start + length * direction
+    return slide_frame_of(LAYOUT, (start[0], start[1]), (end[0], end[1]), yaw)
+
+
+def test_two_slides_lined_up_with_different_blocks_are_one_slide_in_their_frames():
+    centre = np.asarray(LAYOUT.pot_center)
+    slides = [(centre + np.array([0.02, -0.05]), math.radians(25.0), 0.05),
+              (centre + np.array([-0.03, -0.04]), math.radians(-150.0), 0.09)]
+    seen = []
+    for start, yaw, length in slides:
+        frame = _frame(start, yaw, length)
+        seen.append([to_slide_frame(LAYOUT, _slide(start, yaw, share * length), frame, 1.0) for share in (0.0, 0.5, 1.0)])
+    for first, second in zip(*seen):
+        _close(first, second)
+    # the reference slide: from the pot's centre along +y at yaw 0, REFERENCE_SLIDE_LENGTH long
+    _close(seen[0][1], _slide(centre, 0.0, 0.5 * REFERENCE_SLIDE_LENGTH))
+
+
+def test_the_frame_fades_out_away_from_the_pot_and_with_an_open_hand():
+    centre = np.asarray(LAYOUT.pot_center)
+    in_pot = _slide(centre, 0.0, 0.0)
+    assert frame_weight(LAYOUT, in_pot, 0.0) == pytest.approx(1.0)
+    assert frame_weight(LAYOUT, in_pot, 0.06) == pytest.approx(0.0)  # open: holds no tool
+    rising = [pose_with_lowest_at("turner", centre[0], centre[1], LAYOUT.pot_bottom_z + height, DIG)
+              for height in (0.09, 0.13, 0.17)]  # lifted out: the frame fades before the turn back
+    weights = [frame_weight(LAYOUT, pose, 0.0) for pose in rising]
+    assert weights[0] == pytest.approx(1.0) and 0.0 < weights[1] < 1.0 and weights[2] == pytest.approx(0.0)
+    over_bowl = pose_with_lowest_at("turner", LAYOUT.bowl_center[0], LAYOUT.bowl_center[1] - 0.015, 0.9, DIG)
+    assert frame_weight(LAYOUT, over_bowl, 0.0) == pytest.approx(0.0)
+    frame = _frame(centre + np.array([0.03, -0.04]), 0.5, 0.06)
+    _close(to_slide_frame(LAYOUT, over_bowl, frame, 0.0), over_bowl)
+    assert SlideFrame().identity and not frame.identity
+
+
+@pytest.mark.parametrize("weight", [0.0, 0.3, 1.0])
+def test_a_framed_pose_goes_back_to_the_world_pose_it_came_from(weight):
+    frame = _frame(np.asarray(LAYOUT.pot_center) + np.array([0.025, -0.045]), math.radians(160.0), 0.05)
+    world = pose_with_lowest_at("turner", LAYOUT.pot_center[0], LAYOUT.pot_center[1] + 0.1,
+                                LAYOUT.pot_bottom_z + 0.05, DIG, 0.2)
+    _close(from_slide_frame(LAYOUT, to_slide_frame(LAYOUT, world, frame, weight), frame, weight), world)
+
+
+def test_a_demonstrated_slide_goes_through_the_frame_and_back_unchanged():
+    """Each row weighed by the command before it, in both directions: a whole motion that enters
+    the pot, turns 160 deg to line up and slides comes back exactly as it was sent."""
+    ik = ArmIK(LAYOUT)
+    centre = np.asarray(LAYOUT.pot_center)
+    start, yaw = centre + np.array([0.01, 0.045]), math.radians(160.0)
+    frame = _frame(start, yaw, 0.08)
+    path = [pose_with_lowest_at("turner", centre[0] - 0.15 * (1 - s), centre[1] - 0.1 * (1 - s) + 0.045 * s,
+                                LAYOUT.pot_bottom_z + 0.1, DIG, s * yaw) for s in np.linspace(0.0, 1.0, 12)]
+    path += [_slide(start, yaw, along) for along in np.linspace(0.0, 0.08, 6)]
+    q = ik.default_seeds()[0]
+    motor = []
+    for pose in path:
+        q = ik.solve(pose, q)
+        motor.append(np.concatenate([q, [0.0]]))
+    motor = np.array(motor)
+    framed = motor_values(ik, motor, "slide_frame", frame)
+    previous = motor[0]
+    for row, sent in zip(framed[1:], motor[1:]):
+        back = joint_targets(ik, row, "slide_frame", previous, frame)
+        np.testing.assert_allclose(ik.forward(back[:6]).position, ik.forward(sent[:6]).position, atol=2e-3)
+        previous = sent
+    # in the pot the slide is the reference one, whatever the block's place and direction
+    np.testing.assert_allclose(held_tool_point(pose_from_vector(framed[-1, :6]), "turner")[:2],
+                               centre + np.array([0.0, REFERENCE_SLIDE_LENGTH]), atol=1e-3)  # the solver's tolerance
+
+
+def test_the_slide_frame_motor_space_reads_joints_and_gives_them_back():
+    ik = ArmIK(LAYOUT)
+    frame = _frame(np.asarray(LAYOUT.pot_center) + np.array([0.02, -0.05]), math.radians(20.0), 0.07)
+    start = np.asarray(LAYOUT.pot_center) + np.array([0.02, -0.05])
+    q = ik.solve(_slide(start, math.radians(20.0), 0.02), ik.default_seeds()[0])
+    motor = np.concatenate([q, [0.0]])[None]
+    framed = motor_values(ik, motor, "slide_frame", frame)
+    np.testing.assert_allclose(framed[0, :6], pose_vector(to_slide_frame(LAYOUT, ik.forward(q), frame, 1.0)), atol=1e-9)
+    back = joint_targets(ik, framed[0], "slide_frame", motor[0], frame)
+    np.testing.assert_allclose(ik.forward(back[:6]).position, ik.forward(q).position, atol=1e-3)
+    # in no frame the space is the grip pose
+    np.testing.assert_allclose(motor_values(ik, motor, "slide_frame"), motor_values(ik, motor, "grip_pose"))
