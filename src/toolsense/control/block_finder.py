@@ -23,6 +23,7 @@ from scipy import ndimage
 
 from ..world.kitchen import Kitchen
 from ..world.layout import KitchenLayout
+from .demonstrator import slide_under
 
 CAMERA = "head_camera"
 
@@ -114,3 +115,12 @@ def find_blocks(image: np.ndarray, empty: np.ndarray, camera: CameraGeometry, la
         blocks.append(SeenBlock(np.array([centre[0], centre[1], z]), float(math.atan2(long_axis[1], long_axis[0])),
                                 (extents[0], extents[1]), int(patch.sum())))
     return blocks
+
+
+def slide_for_seen(layout: KitchenLayout, seen: list[SeenBlock],
+                   rng: np.random.Generator) -> tuple[int, np.ndarray, np.ndarray, float]:
+    """The demonstrator's slide (`slide_under`: block index, start, end, yaw) under the blocks
+    ``seen``, all taken to be the size of their median."""
+    size = np.median(np.array([block.size for block in seen]), axis=0)
+    return slide_under(layout, np.array([block.position for block in seen]), np.array([block.yaw for block in seen]),
+                       (float(size[0]), float(size[1])), rng)

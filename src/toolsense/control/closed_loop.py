@@ -50,8 +50,8 @@ from ..world.layout import KitchenLayout
 from ..world.truth import KitchenTruth
 from ..world.ingredients import Kind
 from ..world.kinematics import IKError
-from .block_finder import CameraGeometry, empty_pot_view, find_blocks
-from .demonstrator import block_slide, slide_under
+from .block_finder import CameraGeometry, empty_pot_view, find_blocks, slide_for_seen
+from .demonstrator import block_slide
 from .motor_space import SlideFrame, joint_targets, motor_values, slide_frame_of
 
 
@@ -256,9 +256,7 @@ class ClosedLoop:
                 self._blocks_seen = len(seen)
                 if not seen:
                     return self._frame
-                size = np.median(np.array([block.size for block in seen]), axis=0)
-                _, start, end, yaw = slide_under(kitchen.layout, np.array([block.position for block in seen]),
-                                                 np.array([block.yaw for block in seen]), (float(size[0]), float(size[1])), rng)
+                _, start, end, yaw = slide_for_seen(kitchen.layout, seen, rng)
         except IKError:
             return self._frame
         self._frame = slide_frame_of(kitchen.layout, (float(start[0]), float(start[1])), (float(end[0]), float(end[1])), yaw)
