@@ -482,6 +482,9 @@ def evaluate(
                                  "loss, verdict; trials already recorded get none; records are unchanged"),
     line_up: str = typer.Option("camera", help="a slide_frame model's slide lined up with the blocks the head camera "
                                 "sees (camera) or with their true poses (simulator: a privileged ceiling)"),
+    wall_margin: Optional[float] = typer.Option(None, min=0.0, max=0.05, help="m: a slide_frame model's turner blade "
+                                                "kept this far inside the pot's wall while a slide frame is in force "
+                                                "(the demonstrator's slides: 0.01); default: as generated"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
@@ -508,7 +511,8 @@ def evaluate(
     load_model(model)  # refuse a bad model folder here, not in every worker
     specs = default_trials(trials, seeds, file)
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
-                                sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up)
+                                sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up,
+                                wall_margin=wall_margin)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

@@ -114,3 +114,28 @@ def test_the_slide_frame_motor_space_reads_joints_and_gives_them_back():
     np.testing.assert_allclose(ik.forward(back[:6]).position, ik.forward(q).position, atol=1e-3)
     # in no frame the space is the grip pose
     np.testing.assert_allclose(motor_values(ik, motor, "slide_frame"), motor_values(ik, motor, "grip_pose"))
+
+
+def test_a_blade_driven_into_the_wall_is_held_inside_it_and_one_clear_of_it_is_left_alone():
+    from toolsense.control.motor_space import inside_the_wall
+    from toolsense.world.tools import TURNER_BLADE, turner_blade_axes
+
+    centre = np.asarray(LAYOUT.pot_center)
+    along, _ = turner_blade_axes()
+
+    def farthest_end(pose: Pose) -> float:
+        blade = held_tool_point(pose, "turner")
+        half = pose.rotation @ along * (TURNER_BLADE[0] / 2)
+        return max(float(np.linalg.norm(end[:2] - centre)) for end in (blade + half, blade - half))
+
+    too_far = _slide(centre, math.radians(30.0), 0.07)  # its tip beyond the wall
+    assert farthest_end(too_far) > LAYOUT.pot_radius - 0.01
+    held = inside_the_wall(LAYOUT, too_far, 0.01)
+    assert farthest_end(held) == pytest.approx(LAYOUT.pot_radius - 0.01, abs=1e-9)
+    np.testing.assert_array_equal(held.rotation, too_far.rotation)
+    clear = _slide(centre, 0.0, 0.0)
+    _close(inside_the_wall(LAYOUT, clear, 0.01), clear)
+    lifted = pose_with_lowest_at("turner", centre[0], centre[1] + 0.08, LAYOUT.pot_bottom_z + 0.12, DIG)
+    _close(inside_the_wall(LAYOUT, lifted, 0.01), lifted)  # above the rim: no wall to meet
+    at_rack = pose_with_lowest_at("turner", LAYOUT.turner_rest[0], LAYOUT.turner_rest[1], LAYOUT.pot_bottom_z, DIG)
+    _close(inside_the_wall(LAYOUT, at_rack, 0.01), at_rack)  # not in the pot: left alone

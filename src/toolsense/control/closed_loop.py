@@ -86,6 +86,9 @@ class LoopSettings:
     # blocks the head camera sees (`toolsense.control.block_finder`), or "simulator", their true
     # poses (a privileged view: the frame's ceiling)
     line_up: str = "camera"
+    # with a slide frame in force, the turner's blade kept this far (m) inside the pot's wall, as the
+    # demonstrator ends its slides (`toolsense.control.motor_space.inside_the_wall`); None: as generated
+    wall_margin: float | None = None
 
     def __post_init__(self) -> None:
         if self.line_up not in LINE_UP_SOURCES:
@@ -205,7 +208,8 @@ class ClosedLoop:
         inverse kinematics starts from when the model's motor space is a pose, and what weighs
         a slide frame."""
         values = self.model.split_io(prediction[0])
-        motor = joint_targets(self._arm_ik, values["motor"], self.motor_space, previous, self._frame)
+        motor = joint_targets(self._arm_ik, values["motor"], self.motor_space, previous, self._frame,
+                              self.settings.wall_margin)
         grip = values["grip"]
         opening = motor[6:7].copy()
         if self.settings.close_below is not None:
@@ -333,7 +337,8 @@ class ClosedLoop:
             regression_settings=None if self.settings.regression is None else asdict(self.settings.regression),
             regressions=motion.regressions,
             final_slow_state=None if motion.regressions is None else [float(v) for v in motion.slow_state],
-            slide_frame=({**self._frame.to_dict(), "line_up": self.settings.line_up, "blocks_seen": self._blocks_seen}
+            slide_frame=({**self._frame.to_dict(), "line_up": self.settings.line_up, "blocks_seen": self._blocks_seen,
+                          "wall_margin": self.settings.wall_margin}
                          if self.motor_space == "slide_frame" else None),
             arrays=arrays,
         )

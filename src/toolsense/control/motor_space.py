@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from ..world.kinematics import ArmIK, Pose, held_tool_point, pose_from_vector, pose_vector
 from ..world.layout import KitchenLayout
-from ..world.tools import working_point
+from ..world.tools import TURNER_BLADE, turner_blade_axes, working_point
 
 # The slide frame's weight falls from 1 to 0 as the turner's blade centre leaves the pot: full
 # within the pot's radius and this margin, none this far from the pot's centre (the bowl's pour
@@ -134,6 +134,25 @@ def from_slide_frame(layout: KitchenLayout, framed: Pose, frame: SlideFrame, wei
     return framed if frame.identity else _moved(layout, framed, frame, weight)
 
 
+def inside_the_wall(layout: KitchenLayout, grip_pose: Pose, margin: float) -> Pose:
+    """``grip_pose`` shifted toward the pot's centre, if need be, so that a held turner's blade in the
+    pot (its centre within the rim) keeps the ends of its centre line ``margin`` inside the pot's wall (the demonstrator's
+    own slides end so: `block_slide`). A slide generated a centimetre too long otherwise drives the
+    blade into the wall, which wrenches the tool out of the fingers."""
+    along, _ = turner_blade_axes()
+    centre = np.asarray(layout.pot_center)
+    blade = grip_pose.position + grip_pose.rotation @ working_point("turner")
+    if not layout.inside_pot(blade, above_rim=0.0)[0]:  # the hand away from the pot (at the rack, say)
+        return grip_pose
+    half = grip_pose.rotation @ along * (TURNER_BLADE[0] / 2)
+    radial = max(((end[:2] - centre) for end in (blade + half, blade - half)), key=np.linalg.norm)
+    distance = float(np.linalg.norm(radial))
+    excess = distance - (layout.pot_radius - margin)
+    if excess <= 0.0:
+        return grip_pose
+    return Pose(grip_pose.position - np.append(radial / distance * excess, 0.0), grip_pose.rotation)
+
+
 def motor_values(ik: ArmIK | None, motor: np.ndarray, motor_space: str,
                  frame: SlideFrame = SlideFrame(), before: np.ndarray | None = None) -> np.ndarray:
     """(T, 7) rows of 6 arm joint angles and the opening, in ``motor_space``.
@@ -158,11 +177,12 @@ def motor_values(ik: ArmIK | None, motor: np.ndarray, motor_space: str,
 
 
 def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previous: np.ndarray,
-                  frame: SlideFrame = SlideFrame()) -> np.ndarray:
+                  frame: SlideFrame = SlideFrame(), wall_margin: float | None = None) -> np.ndarray:
     """(7,) arm joint targets and opening for one row of motor values in ``motor_space``;
     ``previous``, the command in force (6 arm joint targets, and its opening if given), starts
     the inverse kinematics and gives a slide frame's weight (the new opening stands in for a
-    missing one)."""
+    missing one). ``wall_margin`` (m): with a slide frame in force, the turner's blade is kept
+    that far inside the pot's wall (`inside_the_wall`); None: as generated."""
     values = np.asarray(values, dtype=np.float64)
     previous = np.asarray(previous, dtype=np.float64)
     if motor_space == "joints":
@@ -173,5 +193,7 @@ def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previo
     if motor_space == "slide_frame" and not frame.identity:
         opening = float(previous[6]) if len(previous) > 6 else float(values[6])
         pose = from_slide_frame(ik.layout, pose, frame, frame_weight(ik.layout, ik.forward(previous[:6]), opening))
+        if wall_margin is not None:
+            pose = inside_the_wall(ik.layout, pose, wall_margin)
     arm = ik.track(pose, previous[:6])
     return np.concatenate([arm, values[6:7]])

@@ -67,6 +67,7 @@ class EvaluateSettings:
     sensor_balance: str = "sum"  # Eq. 8's weighting of the modalities (``SearchSettings.sensor_balance``)
     regression: RegressionSettings | None = None  # Cs(0) searched again during the motion (``LoopSettings``)
     line_up: str = "camera"  # a slide-frame model's slide lined up from the camera or the simulator (``LoopSettings``)
+    wall_margin: float | None = None  # m: its blade kept inside the pot's wall (``LoopSettings``)
 
 
 def trial_specs(catalogue_names: list[str], amounts: dict[str, list[float]], seeds: list[int]) -> list[TrialSpec]:
@@ -116,7 +117,8 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
         loop = ClosedLoop(model, LoopSettings(search=search_settings(condition, settings.sensor_balance),
                                               generation_feedback_rate=settings.generation_feedback_rate,
                                               entry_feedback_rate=settings.entry_feedback_rate,
-                                              regression=settings.regression, line_up=settings.line_up))
+                                              regression=settings.regression, line_up=settings.line_up,
+                                              wall_margin=settings.wall_margin))
         kitchen = Kitchen(ingredient, specs[0].amount,
                           world.replace(render=figures or model.config.model.modalities.image))
 
