@@ -139,3 +139,16 @@ def test_a_blade_driven_into_the_wall_is_held_inside_it_and_one_clear_of_it_is_l
     _close(inside_the_wall(LAYOUT, lifted, 0.01), lifted)  # above the rim: no wall to meet
     at_rack = pose_with_lowest_at("turner", LAYOUT.turner_rest[0], LAYOUT.turner_rest[1], LAYOUT.pot_bottom_z, DIG)
     _close(inside_the_wall(LAYOUT, at_rack, 0.01), at_rack)  # not in the pot: left alone
+
+
+def test_the_wall_margin_moves_only_a_hand_that_holds_the_turner_in_the_pot():
+    ik = ArmIK(LAYOUT)
+    centre = np.asarray(LAYOUT.pot_center)
+    frame = _frame(centre + np.array([0.0, -0.04]), 0.0, 0.07)
+    q = ik.solve(_slide(centre + np.array([0.0, -0.04]), 0.0, 0.02), ik.default_seeds()[0])
+    too_far = pose_vector(_slide(centre, 0.0, 0.12))  # in the world 8 cm from the centre: the tip in the wall
+    for opening, moved in ((0.0, True), (0.06, False)):  # closed on the turner / open: holding nothing
+        values = np.append(too_far, opening)
+        guarded = joint_targets(ik, values, "slide_frame", np.append(q, opening), frame, wall_margin=0.01)
+        free = joint_targets(ik, values, "slide_frame", np.append(q, opening), frame)
+        assert (np.abs(guarded - free).max() > 1e-4) == moved

@@ -181,8 +181,9 @@ def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previo
     """(7,) arm joint targets and opening for one row of motor values in ``motor_space``;
     ``previous``, the command in force (6 arm joint targets, and its opening if given), starts
     the inverse kinematics and gives a slide frame's weight (the new opening stands in for a
-    missing one). ``wall_margin`` (m): with a slide frame in force, the turner's blade is kept
-    that far inside the pot's wall (`inside_the_wall`); None: as generated."""
+    missing one). ``wall_margin`` (m): where a slide frame weighs (the gripper closed on the
+    turner over the pot), its blade is kept that far inside the pot's wall (`inside_the_wall`);
+    None: as generated."""
     values = np.asarray(values, dtype=np.float64)
     previous = np.asarray(previous, dtype=np.float64)
     if motor_space == "joints":
@@ -193,7 +194,7 @@ def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previo
     if motor_space == "slide_frame" and not frame.identity:
         opening = float(previous[6]) if len(previous) > 6 else float(values[6])
         pose = from_slide_frame(ik.layout, pose, frame, frame_weight(ik.layout, ik.forward(previous[:6]), opening))
-        if wall_margin is not None:
+        if wall_margin is not None and frame_weight(ik.layout, pose, float(values[6])) > 0.0:  # a held turner
             pose = inside_the_wall(ik.layout, pose, wall_margin)
     arm = ik.track(pose, previous[:6])
     return np.concatenate([arm, values[6:7]])
