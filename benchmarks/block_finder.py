@@ -30,6 +30,15 @@ BLOCKS = (("bacon", 1), ("bacon", 2), ("bread", 1), ("bread", 2), ("corn", 1), (
 BEDS = (("rice", 300), ("sesame", 300), ("dog food", 600), ("coffee beans", 600), ("milk", 600))
 
 
+def _after_stirring(name: str, amount: float, seed: int, world, catalogue) -> Kitchen:
+    """The world as a closed-loop trial's motion part finds it: reset, stirred, the spatula gone."""
+    kitchen = Kitchen(catalogue[name], amount, world)
+    kitchen.reset(seed)
+    kitchen.stir()
+    kitchen.remove_spatula()
+    return kitchen
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
@@ -40,10 +49,7 @@ def main() -> None:
     counted = 0
     for name, amount in BLOCKS:
         for seed in range(args.seeds):
-            kitchen = Kitchen(catalogue[name], amount, world)
-            kitchen.reset(seed)
-            kitchen.stir()
-            kitchen.remove_spatula()
+            kitchen = _after_stirring(name, amount, seed, world, catalogue)
             seen = find_blocks(kitchen.render(), empty_pot_view(kitchen), CameraGeometry.of(kitchen), kitchen.layout)
             truth = kitchen.ingredient_positions()
             yaws = [yaw_of(kitchen.data.xquat[kitchen.model.body(f"ingredient_{i}").id]) for i in range(len(truth))]
@@ -72,10 +78,7 @@ def main() -> None:
     false = 0
     for name, amount in BEDS:
         for seed in range(args.seeds):
-            kitchen = Kitchen(catalogue[name], amount, world)
-            kitchen.reset(seed)
-            kitchen.stir()
-            kitchen.remove_spatula()
+            kitchen = _after_stirring(name, amount, seed, world, catalogue)
             false += bool(find_blocks(kitchen.render(), empty_pot_view(kitchen), CameraGeometry.of(kitchen), kitchen.layout))
             kitchen.close()
     print(f"beds where a block was seen: {false} of {len(BEDS) * args.seeds}")

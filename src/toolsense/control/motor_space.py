@@ -32,7 +32,7 @@ FRAME_NONE_AT = 0.15
 FRAME_FULL_BELOW_HEIGHT = 0.105
 FRAME_NONE_ABOVE_HEIGHT = 0.155
 # ... and is there only while the gripper holds something: a closed gripper opens about 0 m, an
-# open one 0.06 m (the hand at home or at the rack reaching for a tool is not in any slide).
+# open one 0.06 m or more (the hand at home or at the rack reaching for a tool is not in any slide).
 FRAME_CLOSED_BELOW = 0.01
 FRAME_OPEN_ABOVE = 0.03
 
