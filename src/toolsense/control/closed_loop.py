@@ -6,7 +6,8 @@ One trial (paper, Sec. III-B and IV-B):
    what the robot senses (the active perception part);
 2. encode the frames with the CAE, scale the rest to [-0.9, 0.9] with the model's bounds, and
    search Cs(0) by Eq. 8 (``toolsense.perception``);
-3. the gap: the spatula is taken away (not sensed, as in the paper);
+3. the gap: the spatula is taken away (not sensed, as in the paper); a ``slide_frame`` model's
+   turner slide is lined up with the blocks the head camera now sees (`ClosedLoop.line_up`);
 4. motion generation at 10 Hz: every step the live observation is mixed with the network's own
    prediction at the generation feedback rate (the paper's 0.8, 20 % live data; a model setting
    and ``LoopSettings.generation_feedback_rate``), the MTRNN steps once, and
@@ -42,18 +43,15 @@ from ..model.trained import LatentCode, TrainedModel
 from ..perception import SearchResult, SearchSettings, search_latent
 from ..perception.error_regression import RegressionSettings, regress_latent
 from ..world.config import WorldConfig
-from ..world.ingredients import amount_text
+from ..world.ingredients import Kind, amount_text
 from ..world.judge import JudgeSettings, TrialMonitor
-from ..world.kinematics import ArmIK
+from ..world.kinematics import ArmIK, IKError
 from ..world.kitchen import Kitchen, Observation
 from ..world.layout import KitchenLayout
 from ..world.truth import KitchenTruth
-from ..world.ingredients import Kind
-from ..world.kinematics import IKError
 from .block_finder import CameraGeometry, empty_pot_view, find_blocks, slide_for_seen
 from .demonstrator import block_slide
 from .motor_space import SlideFrame, joint_targets, motor_values, slide_frame_of
-
 
 LINE_UP_STREAM = 0x511DE  # `ClosedLoop.line_up`'s generator: the trial's seed and this stream
 LINE_UP_SOURCES = ("camera", "simulator")
