@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 from scipy import ndimage
 
@@ -100,12 +99,13 @@ def find_blocks(image: np.ndarray, empty: np.ndarray, camera: CameraGeometry, la
     if not inside.any() or changed.sum() > settings.bed_share * inside.sum():
         return []
     labels, count = ndimage.label(changed)
+    floor_grid = floor.reshape(*rows.shape, 3)
     blocks = []
     for label in range(1, count + 1):
         patch = labels == label
         if patch.sum() < settings.min_pixels:
             continue
-        points = floor.reshape(*rows.shape, 3)[patch][:, :2]
+        points = floor_grid[patch][:, :2]
         centre = points.mean(axis=0)
         spread = np.cov((points - centre).T) if len(points) > 2 else np.eye(2) * 1e-6
         values, vectors = np.linalg.eigh(spread)  # ascending

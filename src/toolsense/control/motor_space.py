@@ -109,7 +109,7 @@ def _moved(layout: KitchenLayout, pose: Pose, frame: SlideFrame, weight: float) 
     stretched along +y from the pot's centre, the tool turned about the vertical through the pot's
     centre and shifted (the reference slide onto the frame's)."""
     turn, centre, shift, stretch = _frame_parts(layout, frame, weight)
-    blade = pose.position + pose.rotation @ working_point("turner")
+    blade = held_tool_point(pose, "turner")
     blade[1] = centre[1] + stretch * (blade[1] - centre[1])
     rotation = turn @ pose.rotation
     return Pose(centre + shift + turn @ (blade - centre) - rotation @ working_point("turner"), rotation)
@@ -118,7 +118,7 @@ def _moved(layout: KitchenLayout, pose: Pose, frame: SlideFrame, weight: float) 
 def _unmoved(layout: KitchenLayout, pose: Pose, frame: SlideFrame, weight: float) -> Pose:
     """Inverse of `_moved` at the same weight."""
     turn, centre, shift, stretch = _frame_parts(layout, frame, weight)
-    blade = centre + turn.T @ (pose.position + pose.rotation @ working_point("turner") - centre - shift)
+    blade = centre + turn.T @ (held_tool_point(pose, "turner") - centre - shift)
     blade[1] = centre[1] + (blade[1] - centre[1]) / stretch
     rotation = turn.T @ pose.rotation
     return Pose(blade - rotation @ working_point("turner"), rotation)
@@ -141,7 +141,7 @@ def inside_the_wall(layout: KitchenLayout, grip_pose: Pose, margin: float) -> Po
     blade into the wall, which wrenches the tool out of the fingers."""
     along, _ = turner_blade_axes()
     centre = np.asarray(layout.pot_center)
-    blade = grip_pose.position + grip_pose.rotation @ working_point("turner")
+    blade = held_tool_point(grip_pose, "turner")
     if not layout.inside_pot(blade, above_rim=0.0)[0]:  # the hand away from the pot (at the rack, say)
         return grip_pose
     half = grip_pose.rotation @ along * (TURNER_BLADE[0] / 2)
