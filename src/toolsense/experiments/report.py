@@ -71,7 +71,7 @@ def _tolerance_lines(summary: dict[str, Any]) -> list[str]:
 
 MOTOR_SPACE_WORDS = {
     "joints": "joint angles", "grip_pose": "grip poses",
-    "slide_frame": "grip poses in the turner's slide frame (lined up from the simulator's block poses)"}
+    "slide_frame": "grip poses in the turner's slide frame (lined up with the blocks in the pot; its source under `line_up`)"}
 
 
 def _rests_on(summary: dict[str, Any]) -> list[str]:
