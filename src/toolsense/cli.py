@@ -294,8 +294,9 @@ def train(
                                                "(the measured angles); default: the preset's (command)"),
     motor_space: Optional[str] = typer.Option(None, help="arm motor values: joints (the joint angles) | grip_pose "
                                               "(the grip point's pose, joints by IK) | slide_frame (that pose seen from the "
-                                              "turner's slide, lined up with the block in the loop); "
-                                              "default: the preset's (joints)"),
+                                              "turner's slide, lined up with the block in the loop) | "
+                                              "task_frame (the slide frame, and the ladle's scoop seen from the height "
+                                              "the recognised bed calls for); default: the preset's (joints)"),
     mtrnn_learning_rate: Optional[float] = typer.Option(None, help="MTRNN learning rate (default: the preset's)"),
     mtrnn_final_learning_rate: Optional[float] = typer.Option(
         None, help="anneal the MTRNN learning rate along a half cosine to this (default: the preset's, constant)"),
@@ -480,11 +481,18 @@ def evaluate(
     figures: bool = typer.Option(False, "--figures", help="also OUT/<condition>/<stem>.png per valid trial run now "
                                  "(demonstrator included): camera frames at the stage changes, sensor traces, search "
                                  "loss, verdict; trials already recorded get none; records are unchanged"),
-    line_up: str = typer.Option("camera", help="a slide_frame model's slide lined up with the blocks the head camera "
-                                "sees (camera) or with their true poses (simulator: a privileged ceiling)"),
-    wall_margin: Optional[float] = typer.Option(None, min=0.0, max=0.05, help="m: a slide_frame model's turner blade "
-                                                "kept this far inside the pot's wall while a slide frame is in force "
-                                                "(the demonstrator's slides: 0.01); default: as generated"),
+    line_up: str = typer.Option("camera", help="a slide_frame or task_frame model's slide lined up with the blocks "
+                                "the head camera sees, its scoop raised for the bed perception recognised (camera), "
+                                "or both from the truth (simulator: a privileged ceiling)"),
+    wall_margin: Optional[float] = typer.Option(None, min=0.0, max=0.05, help="m: a pose-space model's held turner "
+                                                "blade kept this far inside the pot's wall (the demonstrator's slides: "
+                                                "0.01); default: as generated"),
+    ladle_wall_reach: Optional[float] = typer.Option(None, min=0.0, max=0.05, help="m: a pose-space model's held "
+                                                     "ladle cup let reach at most this far past the pot's wall (the "
+                                                     "demonstrator's scoops: 0.012-0.019); default: as generated"),
+    force_limit: Optional[float] = typer.Option(None, min=1.0, help="N: where the wrist feels more, the arm eases off "
+                                                "(the next joint targets drawn toward the measured joints); the "
+                                                "demonstrations reach 8-60 N; default: as generated"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
@@ -512,7 +520,7 @@ def evaluate(
     specs = default_trials(trials, seeds, file)
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
                                 sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up,
-                                wall_margin=wall_margin)
+                                wall_margin=wall_margin, ladle_wall_reach=ladle_wall_reach, force_limit=force_limit)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

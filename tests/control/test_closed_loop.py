@@ -225,7 +225,7 @@ def test_a_slide_frame_model_lines_its_slide_up_with_the_block_and_leaves_grains
     assert again.slide_frame == frame
     np.testing.assert_array_equal(again.arrays["command"], bread.arrays["command"])
     rice = loop.run(Kitchen(catalogue["rice"], 300, world), seed=2)
-    assert rice.slide_frame == {"offset_x": 0.0, "offset_y": 0.0, "yaw_deg": 0.0, "stretch": 1.0,
+    assert rice.slide_frame == {"offset_x": 0.0, "offset_y": 0.0, "yaw_deg": 0.0, "stretch": 1.0, "rise_mm": 0.0,
                                 "line_up": "camera", "blocks_seen": 0, "wall_margin": None}  # a bed: no block seen
     assert frame["line_up"] == "camera" and frame["blocks_seen"] == 1
     truth = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5), line_up="simulator")).run(
@@ -237,3 +237,42 @@ def test_a_slide_frame_model_lines_its_slide_up_with_the_block_and_leaves_grains
         model.config, model=dataclasses.replace(model.config.model, motor_space="grip_pose")))
     assert ClosedLoop(posed, LoopSettings(search=SearchSettings(fast_max_iterations=5))).run(
         Kitchen(catalogue["bread"], 1, world), seed=2).slide_frame is None
+
+
+def test_a_task_frame_model_raises_its_scoop_over_the_deep_bed_perception_recognised(tmp_path):
+    from toolsense.control.motor_space import scoop_rise
+    from toolsense.model.trained import LatentCode
+
+    model, world = tiny_trained_model(tmp_path, motor_space="task_frame")
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5)))
+    catalogue = default_catalogue()
+    kitchen = Kitchen(catalogue["rice"], 600, world)
+    loop.prepare(kitchen)
+    kitchen.perception_part(3)
+
+    def code(ingredient: str, amount: float) -> LatentCode:
+        return LatentCode(0, f"{ingredient}_{amount:g}_rep0", ingredient, amount, (0.0,))
+
+    deep = loop.line_up(kitchen, 3, code("dog food", 600.0))
+    assert deep.rise == pytest.approx(scoop_rise(600.0, catalogue["dog food"].bulk_density)) and deep.rise > 0.005
+    assert loop.line_up(kitchen, 3, code("rice", 300.0)).rise == 0.0  # a shallow bed: the reference scoop
+    assert loop.line_up(kitchen, 3, code("bacon", 1.0)).rise == 0.0  # a block: no scoop
+    assert loop.line_up(kitchen, 3, code("no such grain", 600.0)).rise == 0.0
+    assert loop.line_up(kitchen, 3, None).rise == 0.0
+    truth = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5), line_up="simulator"))
+    assert truth.line_up(kitchen, 3, code("rice", 300.0)).rise == pytest.approx(scoop_rise(600.0, catalogue["rice"].bulk_density))
+    record = loop.run(Kitchen(catalogue["rice"], 600, world), seed=3)
+    assert record.slide_frame["rise_mm"] >= 0.0 and record.slide_frame["blocks_seen"] == 0
+    sliding = ClosedLoop(dataclasses.replace(model, config=dataclasses.replace(
+        model.config, model=dataclasses.replace(model.config.model, motor_space="slide_frame"))))
+    sliding.prepare(kitchen)
+    assert sliding.line_up(kitchen, 3, code("dog food", 600.0)).rise == 0.0  # a slide-frame model has no rise
+
+
+def test_the_arm_eases_off_where_the_wrist_feels_more_than_the_force_limit():
+    from toolsense.control.closed_loop import ease_off
+
+    measured, targets = np.zeros(6), np.full(6, 0.02)
+    np.testing.assert_array_equal(ease_off(targets, measured, np.array([0.0, 0.0, -30.0]), 60.0), targets)
+    eased = ease_off(targets, measured + 0.01, np.array([0.0, 0.0, -120.0]), 60.0)
+    np.testing.assert_allclose(eased, 0.01 + 0.5 * (targets - 0.01))  # twice the limit: half the push

@@ -141,14 +141,67 @@ def test_a_blade_driven_into_the_wall_is_held_inside_it_and_one_clear_of_it_is_l
     _close(inside_the_wall(LAYOUT, at_rack, 0.01), at_rack)  # not in the pot: left alone
 
 
-def test_the_wall_margin_moves_only_a_hand_that_holds_the_turner_in_the_pot():
+def test_the_wall_margin_moves_only_a_hand_that_holds_a_tool_in_the_pot():
     ik = ArmIK(LAYOUT)
     centre = np.asarray(LAYOUT.pot_center)
     frame = _frame(centre + np.array([0.0, -0.04]), 0.0, 0.07)
     q = ik.solve(_slide(centre + np.array([0.0, -0.04]), 0.0, 0.02), ik.default_seeds()[0])
-    too_far = pose_vector(_slide(centre, 0.0, 0.12))  # in the world 8 cm from the centre: the tip in the wall
-    for opening, moved in ((0.0, True), (0.06, False)):  # closed on the turner / open: holding nothing
-        values = np.append(too_far, opening)
-        guarded = joint_targets(ik, values, "slide_frame", np.append(q, opening), frame, wall_margin=0.01)
-        free = joint_targets(ik, values, "slide_frame", np.append(q, opening), frame)
-        assert (np.abs(guarded - free).max() > 1e-4) == moved
+    # 8 cm from the centre in the world (the frame's slide starts 4 cm before it): the tip in the wall
+    for space, too_far in (("slide_frame", _slide(centre, 0.0, 0.12)), ("grip_pose", _slide(centre, 0.0, 0.08))):
+        for held, moved in (("turner", True), (None, False)):  # closed on the turner / holding nothing
+            values = np.append(pose_vector(too_far), 0.0)
+            guarded = joint_targets(ik, values, space, np.append(q, 0.0), frame, wall_margin=0.01, held_tool=held)
+            free = joint_targets(ik, values, space, np.append(q, 0.0), frame)
+            assert (np.abs(guarded - free).max() > 1e-4) == moved
+
+
+def test_a_task_frame_sees_the_deep_and_the_shallow_scoop_as_one_and_gives_each_back():
+    from toolsense.control.motor_space import scoop_rise
+    from toolsense.control.scripted import ScoopSettings
+
+    scoop = ScoopSettings()
+    assert scoop_rise(300.0, 0.8) == 0.0  # a shallow bed: the reference scoop
+    assert scoop_rise(600.0, 0.8) == pytest.approx(scoop.press - scoop.deep_press)
+    assert scoop_rise(600.0, 0.3) == pytest.approx(scoop.press - scoop.light_press)
+    ik = ArmIK(LAYOUT)
+    centre = np.asarray(LAYOUT.pot_center)
+    tilt = LEVEL_TILT["ladle"] + scoop.dig_tilt
+    shallow = pose_with_lowest_at("ladle", centre[0], centre[1], LAYOUT.pot_bottom_z - 0.004, tilt)
+    deep = pose_with_lowest_at("ladle", centre[0], centre[1], LAYOUT.pot_bottom_z + 0.01, tilt)
+    frame = SlideFrame(rise=0.014)
+    previous = np.append(ik.solve(deep, ik.default_seeds()[0]), 0.0)
+    motor = np.append(ik.solve(deep, previous[:6]), 0.0)[None]
+    seen = motor_values(ik, motor, "task_frame", frame, previous)
+    np.testing.assert_allclose(seen[0, :3], shallow.position, atol=2e-4)  # the deep scoop, seen as the shallow one
+    back = joint_targets(ik, seen[0], "task_frame", previous, frame)
+    np.testing.assert_allclose(ik.forward(back[:6]).position, ik.forward(motor[0, :6]).position, atol=2e-4)
+    # a slide-frame space has no rise: the same frame leaves its scoop where it is
+    np.testing.assert_allclose(motor_values(ik, motor, "slide_frame", frame, previous)[0, :3], deep.position, atol=2e-4)
+    high = pose_with_lowest_at("ladle", centre[0], centre[1] + 0.175 + 0.08, LAYOUT.pot_bottom_z + 0.2, tilt)
+    assert frame_weight(LAYOUT, high, 0.0, "ladle") == 0.0  # over the bowl: no rise
+
+
+def test_a_ladle_pressed_too_far_into_the_wall_is_held_at_the_reach_and_one_clear_is_left_alone():
+    from toolsense.control.motor_space import inside_the_wall, wall_points
+
+    centre = np.asarray(LAYOUT.pot_center)
+    tilt = LEVEL_TILT["ladle"] - math.radians(42.0)
+
+    def farthest(pose: Pose) -> float:
+        return max(float(np.linalg.norm(point[:2] - centre)) for point in wall_points(LAYOUT, pose, "ladle"))
+
+    into = pose_with_lowest_at("ladle", centre[0], centre[1] + 0.07, LAYOUT.pot_bottom_z + 0.01, tilt)
+    assert farthest(into) > LAYOUT.pot_radius + 0.02
+    held = inside_the_wall(LAYOUT, into, -0.02, "ladle")
+    assert farthest(held) == pytest.approx(LAYOUT.pot_radius + 0.02, abs=2e-3)
+    np.testing.assert_array_equal(held.rotation, into.rotation)
+    clear = pose_with_lowest_at("ladle", centre[0], centre[1], LAYOUT.pot_bottom_z + 0.01, tilt)
+    _close(inside_the_wall(LAYOUT, clear, -0.02, "ladle"), clear)
+
+
+def test_the_tool_in_hand_is_the_one_at_whose_rack_place_the_hand_closed():
+    from toolsense.control.motor_space import tool_in_hand
+
+    assert tool_in_hand(LAYOUT, np.array([*LAYOUT.ladle_rest, 0.9])) == "ladle"
+    assert tool_in_hand(LAYOUT, np.array([LAYOUT.turner_rest[0] + 0.02, LAYOUT.turner_rest[1], 0.9])) == "turner"
+    assert tool_in_hand(LAYOUT, np.array([*LAYOUT.pot_center, 0.9])) is None

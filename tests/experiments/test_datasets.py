@@ -104,6 +104,7 @@ def test_a_clean_demonstration_records_no_executed_commands(tmp_path):
 def test_a_turner_episode_on_a_block_is_seen_from_its_own_slide_and_a_ladle_episode_as_it_is():
     import math
 
+    from toolsense.control.motor_space import SlideFrame
     from toolsense.experiments.datasets import demonstrated_slide_frame
 
     layout = KitchenLayout()
@@ -114,6 +115,12 @@ def test_a_turner_episode_on_a_block_is_seen_from_its_own_slide_and_a_ladle_epis
     assert frame.offset == pytest.approx((0.49 - layout.pot_center[0], -0.12 - layout.pot_center[1]))
     assert frame.yaw == pytest.approx(math.radians(30.0))
     assert demonstrated_slide_frame(layout, {**slide, "tool": "ladle"}).identity
+    # a task frame's ladle: its scoop seen from the shallow bed's height (the lip aimed 4 mm below the bottom)
+    deep = {"tool": "ladle", "lip_press_mm": -10.0}
+    assert demonstrated_slide_frame(layout, deep, scoops=True) == SlideFrame(rise=pytest.approx(0.014))
+    assert demonstrated_slide_frame(layout, {**deep, "lip_press_mm": 4.0}, scoops=True).identity
+    assert demonstrated_slide_frame(layout, deep).identity
+    assert demonstrated_slide_frame(layout, slide, scoops=True) == frame
     assert demonstrated_slide_frame(layout, {**slide, "target_body": None}).identity
     assert demonstrated_slide_frame(layout, {}).identity
 

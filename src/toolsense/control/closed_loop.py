@@ -7,7 +7,8 @@ One trial (paper, Sec. III-B and IV-B):
 2. encode the frames with the CAE, scale the rest to [-0.9, 0.9] with the model's bounds, and
    search Cs(0) by Eq. 8 (``toolsense.perception``);
 3. the gap: the spatula is taken away (not sensed, as in the paper); a ``slide_frame`` model's
-   turner slide is lined up with the blocks the head camera now sees (`ClosedLoop.line_up`);
+   turner slide is lined up with the blocks the head camera now sees (`ClosedLoop.line_up`), a
+   ``task_frame`` model's ladle scoop raised as the bed perception recognised calls for;
 4. motion generation at 10 Hz: every step the live observation is mixed with the network's own
    prediction at the generation feedback rate (the paper's 0.8, 20 % live data; a model setting
    and ``LoopSettings.generation_feedback_rate``), the MTRNN steps once, and
@@ -24,6 +25,7 @@ part; its prediction after the last stirring step is the first motion command.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import zlib
@@ -43,7 +45,7 @@ from ..model.trained import LatentCode, TrainedModel
 from ..perception import SearchResult, SearchSettings, search_latent
 from ..perception.error_regression import RegressionSettings, regress_latent
 from ..world.config import WorldConfig
-from ..world.ingredients import Kind, amount_text
+from ..world.ingredients import Kind, amount_text, default_catalogue
 from ..world.judge import JudgeSettings, TrialMonitor
 from ..world.kinematics import ArmIK, IKError
 from ..world.kitchen import Kitchen, Observation
@@ -51,7 +53,7 @@ from ..world.layout import KitchenLayout
 from ..world.truth import KitchenTruth
 from .block_finder import CameraGeometry, empty_pot_view, find_blocks, slide_for_seen
 from .demonstrator import block_slide
-from .motor_space import SlideFrame, joint_targets, motor_values, slide_frame_of
+from .motor_space import FRAMED_SPACES, SlideFrame, joint_targets, motor_values, scoop_rise, slide_frame_of, tool_in_hand
 
 LINE_UP_STREAM = 0x511DE  # `ClosedLoop.line_up`'s generator: the trial's seed and this stream
 LINE_UP_SOURCES = ("camera", "simulator")
@@ -84,9 +86,24 @@ class LoopSettings:
     # blocks the head camera sees (`toolsense.control.block_finder`), or "simulator", their true
     # poses (a privileged view: the frame's ceiling)
     line_up: str = "camera"
-    # with a slide frame in force, the turner's blade kept this far (m) inside the pot's wall, as the
+    # a pose-space model's held turner: its blade kept this far (m) inside the pot's wall, as the
     # demonstrator ends its slides (`toolsense.control.motor_space.inside_the_wall`); None: as generated
     wall_margin: float | None = None
+    # ... its held ladle: the cup's outline let reach at most this far (m) past the pot's wall, as
+    # far as the demonstrator presses it there as it scoops up (its commands: 12-19 mm,
+    # `benchmarks/demo_contact.py`); None: as generated. The tool held is the one at whose rack
+    # place the gripper closed (`tool_in_hand`).
+    ladle_wall_reach: float | None = None
+    # the arm eases off where the wrist feels more than this force (N): the next command's joint
+    # targets are drawn toward the measured joints by force_limit / |force|, so a tool driven into
+    # the pot's wall or bottom is not wrenched out of the fingers (`ease_off`); the demonstrations
+    # reach 8-60 N in their motion parts (`benchmarks/demo_contact.py`); None: as generated
+    force_limit: float | None = None
+
+    def guards(self) -> dict[str, float | None] | None:
+        """The guards on the commands that are set, by name (a trial's record keeps them); None: none."""
+        guards = {"wall_margin": self.wall_margin, "ladle_wall_reach": self.ladle_wall_reach, "force_limit": self.force_limit}
+        return guards if any(value is not None for value in guards.values()) else None
 
     def __post_init__(self) -> None:
         if self.line_up not in LINE_UP_SOURCES:
@@ -129,6 +146,9 @@ class TrialRecord:
     # a ``slide_frame`` model's frame for the motion (`SlideFrame.to_dict`), where it was lined up
     # from (``LoopSettings.line_up``) and how many blocks the camera saw; None for other motor spaces
     slide_frame: dict[str, float] | None = None
+    # the guards on the commands (``LoopSettings.wall_margin``, ``ladle_wall_reach``, ``force_limit``);
+    # None: none was set
+    guards: dict[str, float | None] | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
@@ -158,6 +178,7 @@ class ClosedLoop:
         self.cae = config.cae
         self.motor_space = config.motor_space
         self._closed = False  # the gripper latch (see ``LoopSettings.close_below``)
+        self._held_tool: str | None = None  # the tool the latch closed on (`tool_in_hand`)
         self._arm_ik: ArmIK | None = None  # for a ``grip_pose`` motor space: the one `use_layout` chose
         self._frame = SlideFrame()  # a ``slide_frame`` motor space's frame: `line_up` sets it for the motion
         self._blocks_seen: int | None = None  # how many blocks the camera saw when it did
@@ -199,25 +220,40 @@ class ClosedLoop:
             blocks["image"] = self.model.encode_images(images)
         return assemble_io(self.io_layout, self.model.normalizer, blocks)
 
-    def action_from(self, prediction: torch.Tensor, previous: np.ndarray) -> np.ndarray:
+    def action_from(self, prediction: torch.Tensor, previous: np.ndarray,
+                    sensed: Observation | None = None) -> np.ndarray:
         """The robot command from the network's IO prediction: joints, opening, grip in data units.
 
         ``previous``: the command in force (its arm joint targets, and its opening), where
         inverse kinematics starts from when the model's motor space is a pose, and what weighs
-        a slide frame."""
+        a slide frame; ``sensed``: the last observation, which ``LoopSettings.force_limit`` reads."""
         values = self.model.split_io(prediction[0])
         motor = joint_targets(self._arm_ik, values["motor"], self.motor_space, previous, self._frame,
-                              self.settings.wall_margin)
+                              self._wall_margin(), self._held_tool)
+        if self.settings.force_limit is not None and sensed is not None:
+            motor[:6] = ease_off(motor[:6], sensed.joints[:6], sensed.force[:3], self.settings.force_limit)
         grip = values["grip"]
         opening = motor[6:7].copy()
         if self.settings.close_below is not None:
             if self._closed and opening[0] > self.settings.open_above:
                 self._closed = False
             elif opening[0] < self.settings.close_below:
+                if not self._closed and self._arm_ik is not None:
+                    self._held_tool = tool_in_hand(self._arm_ik.layout, self._arm_ik.forward(np.asarray(previous[:6])).position)
                 self._closed = True
             if self._closed:
                 opening[0] = 0.0
+            else:
+                self._held_tool = None
         return np.concatenate([motor[:6], opening, grip[:1]])
+
+    def _wall_margin(self) -> float | None:
+        """How far inside the pot's wall the tool in hand is kept (`LoopSettings`), None: not at all."""
+        if self._held_tool == "turner":
+            return self.settings.wall_margin
+        if self._held_tool == "ladle" and self.settings.ladle_wall_reach is not None:
+            return -self.settings.ladle_wall_reach
+        return None
 
     def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
         """One trial: the five steps of this module's docstring."""
@@ -225,7 +261,7 @@ class ClosedLoop:
         stirring, stirring_commands = self._stir(kitchen, seed)
         observed, search = self.perceive(kitchen, seed, stirring, stirring_commands)
         kitchen.remove_spatula()  # the gap
-        self.line_up(kitchen, seed)
+        self.line_up(kitchen, seed, self.model.latent_codes[search.nearest_training])
         motion = self._generate_motion(kitchen, search.slow_state, observed, keep_arrays)
         return self._record(kitchen, seed, search, observed, stirring, motion)
 
@@ -233,20 +269,27 @@ class ClosedLoop:
         """Before a trial's stirring: the gripper latch open, the arm of this kitchen's layout,
         no slide frame (the stirring is seen as it is)."""
         self._closed = False
+        self._held_tool = None
         self._frame = SlideFrame()
         self.use_layout(kitchen.layout)
 
-    def line_up(self, kitchen: Kitchen, seed: int) -> SlideFrame:
-        """Before the motion part of a ``slide_frame`` model: the frame of the slide a cook would
-        make under a block as it now lies (`slide_under`, the demonstrator's choice, at its natural
-        variation's seed), which the network's slide is then lined up with.
+    def line_up(self, kitchen: Kitchen, seed: int, recognised: LatentCode | None = None) -> SlideFrame:
+        """Before the motion part of a ``slide_frame`` or ``task_frame`` model: the frame of the
+        slide a cook would make under a block as it now lies (`slide_under`, the demonstrator's
+        choice, at its natural variation's seed), which the network's slide is then lined up with;
+        for a ``task_frame`` model also the rise of the ladle's scoop over the bed (`scoop_rise`).
 
         The blocks are those the head camera sees (`find_blocks`), or with ``LoopSettings.line_up``
         "simulator" their true poses. No block seen (a bed of grains, a liquid), or none that a
-        turner could slide under: no frame, the motion as generated."""
+        turner could slide under: no slide, the motion as generated. The bed is the ``recognised``
+        pair's (the training sequence whose Cs(0) lies nearest the one perception found: its
+        amount and its ingredient's density), with "simulator" the true one; a block, or a pair
+        not in the shipped catalogue: no rise."""
         self._frame, self._blocks_seen = SlideFrame(), None
-        if self.motor_space != "slide_frame":
+        if self.motor_space not in FRAMED_SPACES:
             return self._frame
+        rise = self._scoop_rise(kitchen, recognised) if self.motor_space == "task_frame" else 0.0
+        self._frame = SlideFrame(rise=rise)
         rng = np.random.default_rng([int(seed), LINE_UP_STREAM])
         try:
             if self.settings.line_up == "simulator":
@@ -261,8 +304,19 @@ class ClosedLoop:
                 _, start, end, yaw = slide_for_seen(kitchen.layout, seen, rng)
         except IKError:
             return self._frame
-        self._frame = slide_frame_of(kitchen.layout, (float(start[0]), float(start[1])), (float(end[0]), float(end[1])), yaw)
+        slide = slide_frame_of(kitchen.layout, (float(start[0]), float(start[1])), (float(end[0]), float(end[1])), yaw)
+        self._frame = dataclasses.replace(slide, rise=rise)
         return self._frame
+
+    def _scoop_rise(self, kitchen: Kitchen, recognised: LatentCode | None) -> float:
+        if self.settings.line_up == "simulator":
+            ingredient, amount = kitchen.ingredient, kitchen.amount
+        else:
+            catalogue = default_catalogue()
+            if recognised is None or recognised.ingredient not in catalogue:
+                return 0.0
+            ingredient, amount = catalogue[recognised.ingredient], recognised.amount
+        return 0.0 if ingredient.kind is Kind.BLOCK else scoop_rise(amount, ingredient.bulk_density)
 
     def perceive(self, kitchen: Kitchen, seed: int, stirring: list[Observation],
                  commands: list[np.ndarray]) -> tuple[np.ndarray, SearchResult]:
@@ -337,7 +391,8 @@ class ClosedLoop:
             final_slow_state=None if motion.regressions is None else [float(v) for v in motion.slow_state],
             slide_frame=({**self._frame.to_dict(), "line_up": self.settings.line_up, "blocks_seen": self._blocks_seen,
                           "wall_margin": self.settings.wall_margin}
-                         if self.motor_space == "slide_frame" else None),
+                         if self.motor_space in FRAMED_SPACES else None),
+            guards=self.settings.guards(),
             arrays=arrays,
         )
 
@@ -363,6 +418,7 @@ class MotionGenerator:
         self.internal, self.prediction = self._run(self.slow_state, self.inputs)
         self.sensed = 0  # motion steps observed
         self._before: np.ndarray | None = None  # the command in force before the last one observed
+        self._sensed: Observation | None = None  # the last observation
         self.regressions: list[dict[str, float]] = []
 
     def _run(self, slow_state: np.ndarray, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -382,7 +438,7 @@ class MotionGenerator:
 
     def command(self, previous: np.ndarray) -> np.ndarray:
         """The next robot command (8,); ``previous``: the command in force (arm joint targets and opening)."""
-        return self.loop.action_from(self.prediction, previous)
+        return self.loop.action_from(self.prediction, previous, self._sensed)
 
     def observe(self, observation: Observation, command: np.ndarray) -> None:
         """The step's observation and the command it was taken under (the kitchen's, as sent)."""
@@ -394,6 +450,7 @@ class MotionGenerator:
             self.internal = mtrnn.step(self.internal, mix_feedback(self.prediction, live, loop.generation_rate))
             self.prediction = mtrnn.prediction(self.internal)
         self._before = command
+        self._sensed = observation
         self.sensed += 1
         settings = loop.settings.regression
         if settings is None:
@@ -416,6 +473,18 @@ class MotionGenerator:
         self.regressions.append({"sensed_steps": self.sensed, "moved": round(moved, 6),
                                  "loss_before": round(result.loss_before, 6), "loss_after": round(result.loss_after, 6),
                                  "motor_jump": round(jump, 6)})
+
+
+def ease_off(targets: np.ndarray, measured: np.ndarray, force: np.ndarray, limit: float) -> np.ndarray:
+    """Arm joint ``targets`` drawn toward the ``measured`` joints by ``limit`` / |``force``| where
+    the wrist feels more than ``limit`` (N), else unchanged. The joint servos push in proportion
+    to how far the targets lie from where the arm is, so this scales the push back to about the
+    limit: a guarded move, as a cook eases off a spoon that meets the pot."""
+    felt = float(np.linalg.norm(force))
+    if felt <= limit:
+        return np.asarray(targets, dtype=np.float64).copy()
+    measured = np.asarray(measured, dtype=np.float64)
+    return measured + (np.asarray(targets, dtype=np.float64) - measured) * (limit / felt)
 
 
 def baseline_generator(ingredient: str, amount: float, seed: int) -> np.random.Generator:

@@ -5,8 +5,10 @@ point's position and the hand's rotation vector (`toolsense.world.kinematics.pos
 robot still takes joint targets, so each generated pose goes through inverse kinematics,
 warm-started at the previous command. ``slide_frame``: the grip pose, but while a held turner
 works in the pot, seen from the frame of the slide it should make (`SlideFrame`): a network
-trained so learns one slide, which the loop then lines up with the block it sees. The 7th value,
-the gripper opening, passes through.
+trained so learns one slide, which the loop then lines up with the block it sees.
+``task_frame``: the slide frame, and while a held ladle works in the pot, its scoop seen from
+the height the bed calls for (`SlideFrame.rise`): a network trained so learns one scoop, which
+the loop then raises over a deep bed. The 7th value, the gripper opening, passes through.
 """
 
 from __future__ import annotations
@@ -19,7 +21,11 @@ from scipy.spatial.transform import Rotation
 
 from ..world.kinematics import ArmIK, Pose, held_tool_point, pose_from_vector, pose_vector
 from ..world.layout import KitchenLayout
-from ..world.tools import TURNER_BLADE, turner_blade_axes, working_point
+from ..world.tools import TURNER_BLADE, turner_blade_axes, working_end_outline, working_point
+from .scripted import ScoopSettings
+
+# The motor spaces that see the motion part in a task frame (`SlideFrame`).
+FRAMED_SPACES = ("slide_frame", "task_frame")
 
 # The slide frame's weight falls from 1 to 0 as the turner's blade centre leaves the pot: full
 # within the pot's radius and this margin, none this far from the pot's centre (the bowl's pour
@@ -36,6 +42,9 @@ FRAME_NONE_ABOVE_HEIGHT = 0.155
 FRAME_CLOSED_BELOW = 0.01
 FRAME_OPEN_ABOVE = 0.03
 
+
+# The tools `inside_the_wall` keeps off the pot's wall.
+WALL_TOOLS = ("turner", "ladle")
 
 # The reference slide's length (m, the blade centre's travel): a frame stretches it to the slide's own.
 REFERENCE_SLIDE_LENGTH = 0.07
@@ -64,14 +73,23 @@ class SlideFrame:
     offset: tuple[float, float] = (0.0, 0.0)
     yaw: float = 0.0
     stretch: float = 1.0
+    # m: a ``task_frame`` space's held ladle raised this much while it works in the pot, over its
+    # reference scoop (the shallow bed's: `scoop_rise`), weighed by where the cup is (`scoop_weight`)
+    rise: float = 0.0
 
     @property
     def identity(self) -> bool:
-        return self.offset == (0.0, 0.0) and self.yaw == 0.0 and self.stretch == 1.0
+        return self.offset == (0.0, 0.0) and self.yaw == 0.0 and self.stretch == 1.0 and self.rise == 0.0
 
     def to_dict(self) -> dict[str, float]:
         return {"offset_x": self.offset[0], "offset_y": self.offset[1], "yaw_deg": math.degrees(self.yaw),
-                "stretch": self.stretch}
+                "stretch": self.stretch, "rise_mm": 1000.0 * self.rise}
+
+
+def scoop_rise(amount_ml: float, bulk_density: float, scoop: ScoopSettings = ScoopSettings()) -> float:
+    """How much higher (m) the demonstrator's scoop runs over a bed of ``amount_ml`` this dense
+    (g/ml) than over a shallow one: a deep bed is skimmed, not dug (`ScoopSettings.press_for`)."""
+    return scoop.press - scoop.press_for(amount_ml, bulk_density)
 
 
 def slide_frame_of(layout: KitchenLayout, start_xy: tuple[float, float], end_xy: tuple[float, float],
@@ -82,13 +100,21 @@ def slide_frame_of(layout: KitchenLayout, start_xy: tuple[float, float], end_xy:
                       yaw=float(yaw), stretch=max(length, 0.01) / REFERENCE_SLIDE_LENGTH)
 
 
-def frame_weight(layout: KitchenLayout, grip_pose: Pose, opening: float) -> float:
-    """How much of the slide frame applies to a hand at ``grip_pose`` (world) with ``opening``."""
-    blade = held_tool_point(grip_pose, "turner")
-    distance = float(np.linalg.norm(blade[:2] - np.asarray(layout.pot_center)))
+def frame_weight(layout: KitchenLayout, grip_pose: Pose, opening: float, tool: str = "turner") -> float:
+    """How much of the slide frame applies to a hand at ``grip_pose`` (world) with ``opening``
+    (``tool`` "ladle": how much of its rise, the same fades on the cup's centre)."""
+    point = held_tool_point(grip_pose, tool)
+    distance = float(np.linalg.norm(point[:2] - np.asarray(layout.pot_center)))
     near = _falling(distance, layout.pot_radius + FRAME_FULL_MARGIN, FRAME_NONE_AT)
-    low = _falling(float(blade[2] - layout.pot_bottom_z), FRAME_FULL_BELOW_HEIGHT, FRAME_NONE_ABOVE_HEIGHT)
+    low = _falling(float(point[2] - layout.pot_bottom_z), FRAME_FULL_BELOW_HEIGHT, FRAME_NONE_ABOVE_HEIGHT)
     return near * low * _falling(float(opening), FRAME_CLOSED_BELOW, FRAME_OPEN_ABOVE)
+
+
+def frame_weights(layout: KitchenLayout, grip_pose: Pose, opening: float, motor_space: str) -> tuple[float, float]:
+    """The slide frame's weight (`frame_weight`) and the ladle's rise's (a ``task_frame`` space's
+    only), for a hand at ``grip_pose``."""
+    rise = frame_weight(layout, grip_pose, opening, "ladle") if motor_space == "task_frame" else 0.0
+    return frame_weight(layout, grip_pose, opening), rise
 
 
 def _falling(value: float, full_below: float, none_above: float) -> float:
@@ -124,33 +150,75 @@ def _unmoved(layout: KitchenLayout, pose: Pose, frame: SlideFrame, weight: float
     return Pose(blade - rotation @ working_point("turner"), rotation)
 
 
-def to_slide_frame(layout: KitchenLayout, grip_pose: Pose, frame: SlideFrame, weight: float) -> Pose:
-    """A world grip pose as the slide frame at ``weight`` sees it."""
-    return grip_pose if frame.identity else _unmoved(layout, grip_pose, frame, weight)
-
-
-def from_slide_frame(layout: KitchenLayout, framed: Pose, frame: SlideFrame, weight: float) -> Pose:
-    """Inverse of `to_slide_frame` at the same weight."""
-    return framed if frame.identity else _moved(layout, framed, frame, weight)
-
-
-def inside_the_wall(layout: KitchenLayout, grip_pose: Pose, margin: float) -> Pose:
-    """``grip_pose`` shifted toward the pot's centre, if need be, so that a held turner's blade in the
-    pot (its centre within the rim) keeps the ends of its centre line ``margin`` inside the pot's wall (the demonstrator's
-    own slides end so: `block_slide`). A slide generated a centimetre too long otherwise drives the
-    blade into the wall, which wrenches the tool out of the fingers."""
-    along, _ = turner_blade_axes()
-    centre = np.asarray(layout.pot_center)
-    blade = held_tool_point(grip_pose, "turner")
-    if not layout.inside_pot(blade, above_rim=0.0)[0]:  # the hand away from the pot (at the rack, say)
+def to_slide_frame(layout: KitchenLayout, grip_pose: Pose, frame: SlideFrame, weight: float,
+                   rise_weight: float = 0.0) -> Pose:
+    """A world grip pose as the slide frame at ``weight`` sees it, lowered by its rise at
+    ``rise_weight`` (a vertical shift: it commutes with the slide's turn, shift and stretch)."""
+    if frame.identity:
         return grip_pose
-    half = grip_pose.rotation @ along * (TURNER_BLADE[0] / 2)
-    radial = max(((end[:2] - centre) for end in (blade + half, blade - half)), key=np.linalg.norm)
+    pose = _unmoved(layout, grip_pose, frame, weight)
+    return Pose(pose.position - np.array([0.0, 0.0, rise_weight * frame.rise]), pose.rotation)
+
+
+def from_slide_frame(layout: KitchenLayout, framed: Pose, frame: SlideFrame, weight: float,
+                     rise_weight: float = 0.0) -> Pose:
+    """Inverse of `to_slide_frame` at the same weights."""
+    if frame.identity:
+        return framed
+    pose = _moved(layout, framed, frame, weight)
+    return Pose(pose.position + np.array([0.0, 0.0, rise_weight * frame.rise]), pose.rotation)
+
+
+def inside_the_wall(layout: KitchenLayout, grip_pose: Pose, margin: float, tool: str = "turner") -> Pose:
+    """``grip_pose`` shifted toward the pot's centre, if need be, so that the held ``tool``'s
+    working end in the pot (its working point within the rim) keeps ``margin`` inside the pot's
+    wall (a negative margin lets it reach that far past the wall). Measured on the turner's blade
+    centre line (the demonstrator ends its slides 1 cm inside: `block_slide`) or the ladle cup's
+    outline below the rim (the demonstrator presses the cup's rim against the wall as it scoops
+    up: its commands reach 12-19 mm past it, `benchmarks/demo_contact.py`). A slide or a scoop
+    generated a centimetre too long otherwise drives the tool into the wall, which wrenches it out
+    of the fingers."""
+    centre = np.asarray(layout.pot_center)
+    if not layout.inside_pot(held_tool_point(grip_pose, tool), above_rim=0.0)[0]:  # away from the pot (at the rack, say)
+        return grip_pose
+    points = wall_points(layout, grip_pose, tool)
+    if not len(points):
+        return grip_pose
+    radial = max((point[:2] - centre for point in points), key=np.linalg.norm)
     distance = float(np.linalg.norm(radial))
     excess = distance - (layout.pot_radius - margin)
     if excess <= 0.0:
         return grip_pose
     return Pose(grip_pose.position - np.append(radial / distance * excess, 0.0), grip_pose.rotation)
+
+
+def wall_points(layout: KitchenLayout, grip_pose: Pose, tool: str) -> np.ndarray:
+    """(N, 3) world points of ``tool`` (held at ``grip_pose``) that `inside_the_wall` keeps off
+    the pot's wall: the turner blade's centre-line ends, the ladle cup's outline below the rim."""
+    if tool == "turner":
+        along, _ = turner_blade_axes()
+        blade = held_tool_point(grip_pose, "turner")
+        half = grip_pose.rotation @ along * (TURNER_BLADE[0] / 2)
+        return np.array([blade + half, blade - half])
+    if tool == "ladle":
+        points = grip_pose.position + (grip_pose.rotation @ working_end_outline("ladle").T).T
+        return points[points[:, 2] < layout.pot_bottom_z + layout.pot_height]
+    raise ValueError(f"no wall points for tool {tool!r}")
+
+
+# The hand has closed on a tool when its grip point is this near the tool's rack place (m; the
+# rack's two places are 0.16 m apart).
+RACK_REACH = 0.04
+RACK_TOOLS = ("ladle", "turner")
+
+
+def tool_in_hand(layout: KitchenLayout, grip_point: np.ndarray) -> str | None:
+    """The tool a hand closing at ``grip_point`` takes: the one whose rack place it is at, if any.
+    The robot knows its rack, so this is proprioception, not a look at the simulator."""
+    for tool in RACK_TOOLS:
+        if math.dist(layout.rest_xy(tool), (float(grip_point[0]), float(grip_point[1]))) < RACK_REACH:
+            return tool
+    return None
 
 
 def motor_values(ik: ArmIK | None, motor: np.ndarray, motor_space: str,
@@ -167,23 +235,23 @@ def motor_values(ik: ArmIK | None, motor: np.ndarray, motor_space: str,
     if ik is None:
         raise ValueError(f"motor space {motor_space!r}: needs the arm's kinematics (ArmIK)")
     poses = [ik.forward(row[:6]) for row in motor]
-    if motor_space == "slide_frame" and not frame.identity and len(motor):
+    if motor_space in FRAMED_SPACES and not frame.identity and len(motor):
         first = motor[0] if before is None else np.asarray(before, dtype=np.float64)
-        weights = [frame_weight(ik.layout, ik.forward(first[:6]), first[6])]
-        weights += [frame_weight(ik.layout, pose, row[6]) for pose, row in zip(poses[:-1], motor[:-1])]
-        poses = [to_slide_frame(ik.layout, pose, frame, weight) for pose, weight in zip(poses, weights)]
+        weights = [frame_weights(ik.layout, ik.forward(first[:6]), first[6], motor_space)]
+        weights += [frame_weights(ik.layout, pose, row[6], motor_space) for pose, row in zip(poses[:-1], motor[:-1])]
+        poses = [to_slide_frame(ik.layout, pose, frame, *weight) for pose, weight in zip(poses, weights)]
     vectors = np.array([pose_vector(pose) for pose in poses]).reshape(-1, 6)
     return np.concatenate([vectors, motor[:, 6:7]], axis=1)
 
 
 def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previous: np.ndarray,
-                  frame: SlideFrame = SlideFrame(), wall_margin: float | None = None) -> np.ndarray:
+                  frame: SlideFrame = SlideFrame(), wall_margin: float | None = None,
+                  held_tool: str | None = None) -> np.ndarray:
     """(7,) arm joint targets and opening for one row of motor values in ``motor_space``;
     ``previous``, the command in force (6 arm joint targets, and its opening if given), starts
     the inverse kinematics and gives a slide frame's weight (the new opening stands in for a
-    missing one). ``wall_margin`` (m): where a slide frame weighs (the gripper closed on the
-    turner over the pot), its blade is kept that far inside the pot's wall (`inside_the_wall`);
-    None: as generated."""
+    missing one). ``wall_margin`` (m): the ``held_tool``'s working end in the pot is kept that far
+    inside the pot's wall (`inside_the_wall`; a pose space only); None, or no tool held: as generated."""
     values = np.asarray(values, dtype=np.float64)
     previous = np.asarray(previous, dtype=np.float64)
     if motor_space == "joints":
@@ -191,10 +259,10 @@ def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previo
     if ik is None:
         raise ValueError(f"motor space {motor_space!r}: needs the arm's kinematics (ArmIK)")
     pose = pose_from_vector(values[:6])
-    if motor_space == "slide_frame" and not frame.identity:
+    if motor_space in FRAMED_SPACES and not frame.identity:
         opening = float(previous[6]) if len(previous) > 6 else float(values[6])
-        pose = from_slide_frame(ik.layout, pose, frame, frame_weight(ik.layout, ik.forward(previous[:6]), opening))
-        if wall_margin is not None and frame_weight(ik.layout, pose, float(values[6])) > 0.0:  # a held turner
-            pose = inside_the_wall(ik.layout, pose, wall_margin)
+        pose = from_slide_frame(ik.layout, pose, frame, *frame_weights(ik.layout, ik.forward(previous[:6]), opening, motor_space))
+    if wall_margin is not None and held_tool in WALL_TOOLS:
+        pose = inside_the_wall(ik.layout, pose, wall_margin, held_tool)
     arm = ik.track(pose, previous[:6])
     return np.concatenate([arm, values[6:7]])

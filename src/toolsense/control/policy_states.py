@@ -94,7 +94,7 @@ class PolicyStatesPlanner:
         loop.check_world(kitchen.config)
         loop.prepare(kitchen)
         observed, search = loop.perceive(kitchen, self.seed, self._stirring, self._commands)
-        loop.line_up(kitchen, self.seed)
+        loop.line_up(kitchen, self.seed, loop.model.latent_codes[search.nearest_training])
         plan, choices = self.demonstrator.plan(kitchen)  # after the search: the kitchen is as it was
         generator = MotionGenerator(loop, search.slow_state, observed, kitchen.config.stir_steps)
         description = choices.to_dict()

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control.motor_space import SlideFrame, motor_values, slide_frame_of
+from ..control.scripted import ScoopSettings
 from ..data.episodes import DatasetError, list_episodes, read_episode
 from ..data.images import ImageSizeError, fit_image_size
 from ..model.config import MOTOR_SOURCES, MOTOR_SPACES
@@ -24,7 +25,8 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
     (6 joint targets and the gripper opening) or the measured joint angles and opening;
     ``motor_space`` (``ModelConfig.motor_space``): the 6 arm values as joint angles or as the grip
     pose they put the hand in (`toolsense.control.motor_space`), the motion part of a ``slide_frame``
-    space in the frame of the demonstrator's slide (`demonstrated_slide_frame`). Each sequence's ``focus`` marks
+    space in the frame of the demonstrator's slide (`demonstrated_slide_frame`), of a ``task_frame``
+    space its scoop too, lowered by the rise the demonstrator gave it. Each sequence's ``focus`` marks
     the motion steps where the tool the episode's demonstrator took works in the pot
     (`work_in_pot`); episodes that do not name their tool get none. A recovery demonstration's
     perturbed commands (``Episode.executed``) become the sequence's ``motor_input`` when the motor
@@ -51,7 +53,7 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
         motor = episode.command[:, :7] if motor_source == "command" else obs["joints"]
         # a recovery demonstration: the network is fed the perturbed commands sent, asked for the corrections
         fed = episode.executed[:, :7] if motor_source == "command" and episode.executed is not None else None
-        frame = demonstrated_slide_frame(ik.layout, episode.meta.demonstrator)
+        frame = demonstrated_slide_frame(ik.layout, episode.meta.demonstrator, scoops=motor_space == "task_frame")
         stir = episode.meta.stir_steps
 
         def in_space(values: np.ndarray) -> np.ndarray:
@@ -74,10 +76,13 @@ def load_sequences(folder: str | Path, image_height: int, image_width: int,
     return sequences
 
 
-def demonstrated_slide_frame(layout: KitchenLayout, demonstrator: dict) -> SlideFrame:
+def demonstrated_slide_frame(layout: KitchenLayout, demonstrator: dict, scoops: bool = False) -> SlideFrame:
     """The frame of the slide an episode's demonstrator made (its recorded choices): the turner
     on a block slides from ``approach_x``, ``approach_y`` to ``end_x``, ``end_y`` heading
-    ``yaw_deg``; anything else, none."""
+    ``yaw_deg``; with ``scoops``, the ladle's scoop raised by how far above the shallow bed's its
+    lip was aimed (``lip_press_mm``: `scoop_rise`); anything else, none."""
+    if scoops and demonstrator.get("tool") == "ladle" and demonstrator.get("lip_press_mm") is not None:
+        return SlideFrame(rise=ScoopSettings().press - float(demonstrator["lip_press_mm"]) / 1000.0)
     if demonstrator.get("tool") != "turner" or demonstrator.get("target_body") is None:
         return SlideFrame()
     return slide_frame_of(layout, (float(demonstrator["approach_x"]), float(demonstrator["approach_y"])),

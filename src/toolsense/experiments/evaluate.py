@@ -67,7 +67,9 @@ class EvaluateSettings:
     sensor_balance: str = "sum"  # Eq. 8's weighting of the modalities (``SearchSettings.sensor_balance``)
     regression: RegressionSettings | None = None  # Cs(0) searched again during the motion (``LoopSettings``)
     line_up: str = "camera"  # a slide-frame model's slide lined up from the camera or the simulator (``LoopSettings``)
-    wall_margin: float | None = None  # m: its blade kept inside the pot's wall (``LoopSettings``)
+    wall_margin: float | None = None  # m: a held turner's blade kept inside the pot's wall (``LoopSettings``)
+    ladle_wall_reach: float | None = None  # m: how far past the wall a held ladle's cup may go (``LoopSettings``)
+    force_limit: float | None = None  # N: the arm eases off beyond it (``LoopSettings``)
 
 
 def trial_specs(catalogue_names: list[str], amounts: dict[str, list[float]], seeds: list[int]) -> list[TrialSpec]:
@@ -118,7 +120,9 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                                               generation_feedback_rate=settings.generation_feedback_rate,
                                               entry_feedback_rate=settings.entry_feedback_rate,
                                               regression=settings.regression, line_up=settings.line_up,
-                                              wall_margin=settings.wall_margin))
+                                              wall_margin=settings.wall_margin,
+                                              ladle_wall_reach=settings.ladle_wall_reach,
+                                              force_limit=settings.force_limit))
         kitchen = Kitchen(ingredient, specs[0].amount,
                           world.replace(render=figures or model.config.model.modalities.image))
 
@@ -297,7 +301,10 @@ def summarise(out: Path, specs: list[TrialSpec], conditions: tuple[str, ...]) ->
                          # a slide-frame model's: where its slides were lined up from, and on how many trials
                          "line_up": dict(sorted(Counter(d["slide_frame"]["line_up"] for d in valid
                                                         if d.get("slide_frame") and not _identity_frame(d["slide_frame"])
-                                                        ).items()))},
+                                                        ).items())),
+                         # the guards on the commands (JSON), one entry per distinct setting; []: none
+                         "guards": sorted({json.dumps(d["guards"], sort_keys=True) for d in valid
+                                           if d.get("guards") is not None})},
         }
     return summary
 

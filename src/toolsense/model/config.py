@@ -30,7 +30,7 @@ IMAGE_ENCODERS: tuple[str, ...] = ("cae", "keypoints")
 IO_BLOCK_NAMES: tuple[str, ...] = ("image", "motor", "tactile", "force", "grip")
 """The IO layer's blocks in Table II's order (disabled modalities are left out of a model's)."""
 MOTOR_SOURCES: tuple[str, ...] = ("command", "observed")
-MOTOR_SPACES: tuple[str, ...] = ("joints", "grip_pose", "slide_frame")
+MOTOR_SPACES: tuple[str, ...] = ("joints", "grip_pose", "slide_frame", "task_frame")
 OptimizerName = Literal["sgd", "adam"]
 
 
@@ -263,7 +263,8 @@ class ModelConfig:
     # the arm's 6 values: "joints", the joint angles (as published), or "grip_pose", the grip
     # point's position (m) and rotation vector (rad) from the upright hand, joints then by IK, or
     # "slide_frame", that pose seen from the turner's slide while it works in the pot (the loop lines
-    # the slide up with the block: toolsense.control.motor_space.SlideFrame)
+    # the slide up with the block: toolsense.control.motor_space.SlideFrame), or "task_frame", the
+    # slide frame and the ladle's scoop seen from the height the bed calls for (SlideFrame.rise)
     motor_space: str = "joints"
     # The training data's range of every motor, grip, force and tactile value maps to
     # [-scaled_bound, scaled_bound] (the paper: 0.9). The IO layer's outputs saturate toward +-1, so a
