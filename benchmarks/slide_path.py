@@ -1,6 +1,7 @@
 """A closed-loop trial's turner path in the pot beside the demonstrator's plan for the same world.
 
-(run by hand: python benchmarks/slide_path.py --model runs/m_kp10k_slide_frame --ingredient bacon --amount 1 --seed 0)
+(run by hand: python benchmarks/slide_path.py --model runs/m_kp10k_slide_frame --ingredient bacon --amount 1 --seed 0;
+``--tool ladle --ingredient rice --amount 600``: the ladle cup's centre instead of the blade's)
 
 The trial runs as a study runs it (fast search, the model's feedback rate; ``--line-up`` for a
 slide-frame model) with its commands kept; the demonstrator then plans the same world after the
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+import torch
 
 import toolsense  # noqa: F401
 from toolsense.control.closed_loop import ClosedLoop, LoopSettings
@@ -33,29 +35,34 @@ def main() -> None:
     parser.add_argument("--line-up", default="camera")
     parser.add_argument("--wall-margin", type=float, default=None)
     parser.add_argument("--preset", default="quick")
+    parser.add_argument("--tool", default="turner", choices=("turner", "ladle"))
     args = parser.parse_args()
+    torch.set_num_threads(1)  # as a study's workers run: a trial's sums, and so its outcome, depend on it
     model = load_model(args.model)
     world, ingredient = world_preset(args.preset), default_catalogue()[args.ingredient]
-    loop = ClosedLoop(model, LoopSettings(line_up=args.line_up, wall_margin=args.wall_margin))
+    loop = ClosedLoop(model, LoopSettings(line_up=args.line_up, wall_margin=args.wall_margin))  # evaluate's defaults
     record = loop.run(Kitchen(ingredient, args.amount, world.replace(render=True)), args.seed, keep_arrays=True)
     planning = Kitchen(ingredient, args.amount, world.replace(render=False))
     planning.perception_part(args.seed)
     plan, _ = Demonstrator(np.random.default_rng(args.seed)).plan(planning)
     ik = ArmIK(planning.layout)
     origin = np.r_[planning.layout.pot_center, planning.layout.pot_bottom_z]
-    ours = np.array([held_tool_point(ik.forward(row[:6]), "turner") for row in record.arrays["command"]]) - origin
-    theirs = np.array([held_tool_point(ik.forward(row[:6]), "turner") for row in plan]) - origin
-    print("step   model's blade (mm)     plan's blade (mm)   opening")
+    ours = np.array([held_tool_point(ik.forward(row[:6]), args.tool) for row in record.arrays["command"]]) - origin
+    theirs = np.array([held_tool_point(ik.forward(row[:6]), args.tool) for row in plan]) - origin
+    print(f"step   model's {args.tool} (mm)    plan's {args.tool} (mm)   opening")
     for step in range(60, 170, 6):
         print(f"{step:4d}  {np.round(1000 * ours[step]).astype(int)!s:>20}  {np.round(1000 * theirs[step]).astype(int)!s:>20}"
               f"  {record.arrays['command'][step, 6]:.3f}")
     low = slice(60, 170)
     in_slide = np.flatnonzero(theirs[low, 2] < 0.005) + 60
-    apart = np.linalg.norm(ours[in_slide, :2] - theirs[in_slide, :2], axis=1) if len(in_slide) else np.zeros(1)
+    apart = np.linalg.norm(ours[in_slide, :2] - theirs[in_slide, :2], axis=1)
     print(f"\nverdict: {'served' if record.success else record.stages.get('failure')}; frame {record.slide_frame}")
-    print(f"lowest blade centre above the bottom: model {1000 * ours[low, 2].min():.1f} mm, plan "
-          f"{1000 * theirs[low, 2].min():.1f} mm; over the plan's slide the paths lie a median "
-          f"{1000 * np.median(apart):.1f} mm apart (largest {1000 * apart.max():.1f})")
+    line = (f"lowest {args.tool} working point above the bottom: model {1000 * ours[low, 2].min():.1f} mm, plan "
+            f"{1000 * theirs[low, 2].min():.1f} mm")
+    if len(in_slide):
+        line += (f"; over the plan's slide the paths lie a median {1000 * np.median(apart):.1f} mm apart "
+                 f"(largest {1000 * apart.max():.1f})")
+    print(line)
 
 
 if __name__ == "__main__":
