@@ -21,6 +21,7 @@ import torch
 import toolsense  # noqa: F401
 from toolsense.control.closed_loop import ClosedLoop, LoopSettings
 from toolsense.control.demonstrator import Demonstrator
+from toolsense.control.motor_space import wall_points
 from toolsense.model import load_model
 from toolsense.world import Kitchen, default_catalogue, world_preset
 from toolsense.world.kinematics import ArmIK, held_tool_point
@@ -34,13 +35,16 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--line-up", default="camera")
     parser.add_argument("--wall-margin", type=float, default=None)
+    parser.add_argument("--ladle-wall-reach", type=float, default=None)
+    parser.add_argument("--force-limit", type=float, default=None)
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--tool", default="turner", choices=("turner", "ladle"))
     args = parser.parse_args()
     torch.set_num_threads(1)  # as a study's workers run: a trial's sums, and so its outcome, depend on it
     model = load_model(args.model)
     world, ingredient = world_preset(args.preset), default_catalogue()[args.ingredient]
-    loop = ClosedLoop(model, LoopSettings(line_up=args.line_up, wall_margin=args.wall_margin))  # evaluate's defaults
+    loop = ClosedLoop(model, LoopSettings(line_up=args.line_up, wall_margin=args.wall_margin,
+                                          ladle_wall_reach=args.ladle_wall_reach, force_limit=args.force_limit))
     record = loop.run(Kitchen(ingredient, args.amount, world.replace(render=True)), args.seed, keep_arrays=True)
     planning = Kitchen(ingredient, args.amount, world.replace(render=False))
     planning.perception_part(args.seed)
@@ -63,6 +67,22 @@ def main() -> None:
         line += (f"; over the plan's slide the paths lie a median {1000 * np.median(apart):.1f} mm apart "
                  f"(largest {1000 * apart.max():.1f})")
     print(line)
+    force = np.linalg.norm(record.arrays["force"][-len(ours):, :3], axis=1)
+    print(f"largest wrist force {force.max():.1f} N at motion step {int(force.argmax())}; the commands' "
+          f"{args.tool} at most {1000 * _past_the_wall(ik, record.arrays['command'], args.tool):.1f} mm past the "
+          f"pot's wall, the plan's {1000 * _past_the_wall(ik, plan, args.tool):.1f} (`wall_points`)")
+
+
+def _past_the_wall(ik: ArmIK, commands: np.ndarray, tool: str) -> float:
+    layout, centre = ik.layout, np.asarray(ik.layout.pot_center)
+    deepest = -np.inf
+    for row in commands:
+        pose = ik.forward(row[:6])
+        if layout.inside_pot(held_tool_point(pose, tool), above_rim=0.0)[0]:
+            points = wall_points(layout, pose, tool)
+            if len(points):
+                deepest = max(deepest, float(np.linalg.norm(points[:, :2] - centre, axis=1).max()) - layout.pot_radius)
+    return deepest
 
 
 if __name__ == "__main__":
