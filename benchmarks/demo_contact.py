@@ -17,9 +17,9 @@ from collections import defaultdict
 import numpy as np
 
 import toolsense  # noqa: F401
-from toolsense.control.motor_space import wall_points
+from toolsense.control.motor_space import past_the_wall
 from toolsense.data.episodes import list_episodes, read_episode
-from toolsense.world.kinematics import ArmIK, held_tool_point
+from toolsense.world.kinematics import ArmIK
 from toolsense.world.layout import KitchenLayout
 
 
@@ -29,7 +29,6 @@ def main() -> None:
     args = parser.parse_args()
     layout = KitchenLayout()
     ik = ArmIK(layout)
-    centre = np.asarray(layout.pot_center)
     reach: dict[str, list[float]] = defaultdict(list)
     force: dict[str, list[float]] = defaultdict(list)
     tools: dict[str, str] = {}
@@ -39,14 +38,8 @@ def main() -> None:
         if tool not in ("ladle", "turner"):
             continue
         stir = episode.meta.stir_steps
-        deepest = -np.inf
-        for row in episode.command[stir:]:
-            pose = ik.forward(row[:6])
-            if not layout.inside_pot(held_tool_point(pose, tool), above_rim=0.0)[0]:
-                continue
-            points = wall_points(layout, pose, tool)
-            if len(points):
-                deepest = max(deepest, float(np.linalg.norm(points[:, :2] - centre, axis=1).max()) - layout.pot_radius)
+        reaches = [past_the_wall(layout, ik.forward(row[:6]), tool) for row in episode.command[stir:]]
+        deepest = max((r for r in reaches if r is not None), default=-np.inf)
         name = episode.meta.ingredient
         tools[name] = tool
         reach[name].append(deepest)

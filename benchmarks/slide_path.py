@@ -21,7 +21,7 @@ import torch
 import toolsense  # noqa: F401
 from toolsense.control.closed_loop import ClosedLoop, LoopSettings
 from toolsense.control.demonstrator import Demonstrator
-from toolsense.control.motor_space import wall_points
+from toolsense.control.motor_space import past_the_wall
 from toolsense.model import load_model
 from toolsense.world import Kitchen, default_catalogue, world_preset
 from toolsense.world.kinematics import ArmIK, held_tool_point
@@ -74,16 +74,8 @@ def main() -> None:
 
 
 def _past_the_wall(ik: ArmIK, commands: np.ndarray, tool: str) -> float:
-    layout, centre = ik.layout, np.asarray(ik.layout.pot_center)
-    deepest = -np.inf
-    for row in commands:
-        pose = ik.forward(row[:6])
-        if layout.inside_pot(held_tool_point(pose, tool), above_rim=0.0)[0]:
-            points = wall_points(layout, pose, tool)
-            if len(points):
-                deepest = max(deepest, float(np.linalg.norm(points[:, :2] - centre, axis=1).max()) - layout.pot_radius)
-    return deepest
-
+    reaches = [past_the_wall(ik.layout, ik.forward(row[:6]), tool) for row in commands]
+    return max((r for r in reaches if r is not None), default=-np.inf)
 
 if __name__ == "__main__":
     main()

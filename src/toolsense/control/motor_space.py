@@ -206,6 +206,17 @@ def wall_points(layout: KitchenLayout, grip_pose: Pose, tool: str) -> np.ndarray
     raise ValueError(f"no wall points for tool {tool!r}")
 
 
+def past_the_wall(layout: KitchenLayout, grip_pose: Pose, tool: str) -> float | None:
+    """How far (m) the held ``tool``'s `wall_points` reach past the pot's wall (negative: inside
+    it); None with its working point out of the pot, or nothing below the rim."""
+    if not layout.inside_pot(held_tool_point(grip_pose, tool), above_rim=0.0)[0]:
+        return None
+    points = wall_points(layout, grip_pose, tool)
+    if not len(points):
+        return None
+    return float(np.linalg.norm(points[:, :2] - np.asarray(layout.pot_center), axis=1).max()) - layout.pot_radius
+
+
 # The hand has closed on a tool when its grip point is this near the tool's rack place (m; the
 # rack's two places are 0.16 m apart).
 RACK_REACH = 0.04
