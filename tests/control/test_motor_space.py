@@ -182,7 +182,7 @@ def test_a_task_frame_sees_the_deep_and_the_shallow_scoop_as_one_and_gives_each_
 
 
 def test_a_ladle_pressed_too_far_into_the_wall_is_held_at_the_reach_and_one_clear_is_left_alone():
-    from toolsense.control.motor_space import inside_the_wall, wall_points
+    from toolsense.control.motor_space import inside_the_wall, past_the_wall, wall_points
 
     centre = np.asarray(LAYOUT.pot_center)
     tilt = LEVEL_TILT["ladle"] - math.radians(42.0)
@@ -197,6 +197,10 @@ def test_a_ladle_pressed_too_far_into_the_wall_is_held_at_the_reach_and_one_clea
     np.testing.assert_array_equal(held.rotation, into.rotation)
     clear = pose_with_lowest_at("ladle", centre[0], centre[1], LAYOUT.pot_bottom_z + 0.01, tilt)
     _close(inside_the_wall(LAYOUT, clear, -0.02, "ladle"), clear)
+    assert past_the_wall(LAYOUT, held, "ladle") == pytest.approx(farthest(held) - LAYOUT.pot_radius)
+    assert past_the_wall(LAYOUT, clear, "ladle") < 0.0
+    at_rack = pose_with_lowest_at("ladle", LAYOUT.ladle_rest[0], LAYOUT.ladle_rest[1], LAYOUT.pot_bottom_z, tilt)
+    assert past_the_wall(LAYOUT, at_rack, "ladle") is None
 
 
 def test_the_tool_in_hand_is_the_one_at_whose_rack_place_the_hand_closed():
