@@ -17,7 +17,7 @@ from collections import defaultdict
 import numpy as np
 
 import toolsense  # noqa: F401
-from toolsense.control.motor_space import past_the_wall
+from toolsense.control.motor_space import deepest_past_the_wall
 from toolsense.data.episodes import list_episodes, read_episode
 from toolsense.world.kinematics import ArmIK
 from toolsense.world.layout import KitchenLayout
@@ -27,8 +27,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True)
     args = parser.parse_args()
-    layout = KitchenLayout()
-    ik = ArmIK(layout)
+    ik = ArmIK(KitchenLayout())
     reach: dict[str, list[float]] = defaultdict(list)
     force: dict[str, list[float]] = defaultdict(list)
     tools: dict[str, str] = {}
@@ -38,11 +37,9 @@ def main() -> None:
         if tool not in ("ladle", "turner"):
             continue
         stir = episode.meta.stir_steps
-        reaches = [past_the_wall(layout, ik.forward(row[:6]), tool) for row in episode.command[stir:]]
-        deepest = max((r for r in reaches if r is not None), default=-np.inf)
         name = episode.meta.ingredient
         tools[name] = tool
-        reach[name].append(deepest)
+        reach[name].append(deepest_past_the_wall(ik, episode.command[stir:], tool))
         force[name].append(float(np.linalg.norm(episode.obs["force"][stir:, :3], axis=1).max()))
     print("ingredient      tool    past the wall (mm)            largest force (N)")
     for name in sorted(reach):

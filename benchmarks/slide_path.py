@@ -21,7 +21,7 @@ import torch
 import toolsense  # noqa: F401
 from toolsense.control.closed_loop import ClosedLoop, LoopSettings
 from toolsense.control.demonstrator import Demonstrator
-from toolsense.control.motor_space import past_the_wall
+from toolsense.control.motor_space import deepest_past_the_wall
 from toolsense.model import load_model
 from toolsense.world import Kitchen, default_catalogue, world_preset
 from toolsense.world.kinematics import ArmIK, held_tool_point
@@ -69,13 +69,9 @@ def main() -> None:
     print(line)
     force = np.linalg.norm(record.arrays["force"][-len(ours):, :3], axis=1)
     print(f"largest wrist force {force.max():.1f} N at motion step {int(force.argmax())}; the commands' "
-          f"{args.tool} at most {1000 * _past_the_wall(ik, record.arrays['command'], args.tool):.1f} mm past the "
-          f"pot's wall, the plan's {1000 * _past_the_wall(ik, plan, args.tool):.1f} (`wall_points`)")
+          f"{args.tool} at most {1000 * deepest_past_the_wall(ik, record.arrays['command'], args.tool):.1f} mm past the "
+          f"pot's wall, the plan's {1000 * deepest_past_the_wall(ik, plan, args.tool):.1f} (`wall_points`)")
 
-
-def _past_the_wall(ik: ArmIK, commands: np.ndarray, tool: str) -> float:
-    reaches = [past_the_wall(ik.layout, ik.forward(row[:6]), tool) for row in commands]
-    return max((r for r in reaches if r is not None), default=-np.inf)
 
 if __name__ == "__main__":
     main()

@@ -43,9 +43,6 @@ FRAME_CLOSED_BELOW = 0.01
 FRAME_OPEN_ABOVE = 0.03
 
 
-# The tools `inside_the_wall` keeps off the pot's wall.
-WALL_TOOLS = ("turner", "ladle")
-
 # The reference slide's length (m, the blade centre's travel): a frame stretches it to the slide's own.
 REFERENCE_SLIDE_LENGTH = 0.07
 
@@ -74,7 +71,8 @@ class SlideFrame:
     yaw: float = 0.0
     stretch: float = 1.0
     # m: a ``task_frame`` space's held ladle raised this much while it works in the pot, over its
-    # reference scoop (the shallow bed's: `scoop_rise`), weighed by where the cup is (`scoop_weight`)
+    # reference scoop (the shallow bed's: `scoop_rise`), weighed by where the cup is
+    # (`frame_weight` on the ladle)
     rise: float = 0.0
 
     @property
@@ -89,7 +87,13 @@ class SlideFrame:
 def scoop_rise(amount_ml: float, bulk_density: float, scoop: ScoopSettings = ScoopSettings()) -> float:
     """How much higher (m) the demonstrator's scoop runs over a bed of ``amount_ml`` this dense
     (g/ml) than over a shallow one: a deep bed is skimmed, not dug (`ScoopSettings.press_for`)."""
-    return scoop.press - scoop.press_for(amount_ml, bulk_density)
+    return rise_of_press(scoop.press_for(amount_ml, bulk_density), scoop)
+
+
+def rise_of_press(press: float, scoop: ScoopSettings = ScoopSettings()) -> float:
+    """The rise (m) of a scoop whose lip is aimed ``press`` below the pot's bottom, over the
+    shallow bed's scoop (``scoop.press``)."""
+    return scoop.press - press
 
 
 def slide_frame_of(layout: KitchenLayout, start_xy: tuple[float, float], end_xy: tuple[float, float],
@@ -178,13 +182,9 @@ def inside_the_wall(layout: KitchenLayout, grip_pose: Pose, margin: float, tool:
     up: its commands reach 12-19 mm past it, `benchmarks/demo_contact.py`). A slide or a scoop
     generated a centimetre too long otherwise drives the tool into the wall, which wrenches it out
     of the fingers."""
-    centre = np.asarray(layout.pot_center)
-    if not layout.inside_pot(held_tool_point(grip_pose, tool), above_rim=0.0)[0]:  # away from the pot (at the rack, say)
+    radial = _farthest_from_centre(layout, grip_pose, tool)
+    if radial is None:
         return grip_pose
-    points = wall_points(layout, grip_pose, tool)
-    if not len(points):
-        return grip_pose
-    radial = max((point[:2] - centre for point in points), key=np.linalg.norm)
     distance = float(np.linalg.norm(radial))
     excess = distance - (layout.pot_radius - margin)
     if excess <= 0.0:
@@ -206,15 +206,30 @@ def wall_points(layout: KitchenLayout, grip_pose: Pose, tool: str) -> np.ndarray
     raise ValueError(f"no wall points for tool {tool!r}")
 
 
-def past_the_wall(layout: KitchenLayout, grip_pose: Pose, tool: str) -> float | None:
-    """How far (m) the held ``tool``'s `wall_points` reach past the pot's wall (negative: inside
-    it); None with its working point out of the pot, or nothing below the rim."""
+def _farthest_from_centre(layout: KitchenLayout, grip_pose: Pose, tool: str) -> np.ndarray | None:
+    """(2,) the horizontal offset from the pot's centre of the held ``tool``'s wall point farthest
+    from it; None with its working point out of the pot (at the rack, say), or nothing below the rim."""
     if not layout.inside_pot(held_tool_point(grip_pose, tool), above_rim=0.0)[0]:
         return None
     points = wall_points(layout, grip_pose, tool)
     if not len(points):
         return None
-    return float(np.linalg.norm(points[:, :2] - np.asarray(layout.pot_center), axis=1).max()) - layout.pot_radius
+    offsets = points[:, :2] - np.asarray(layout.pot_center)
+    return offsets[int(np.argmax(np.linalg.norm(offsets, axis=1)))]
+
+
+def past_the_wall(layout: KitchenLayout, grip_pose: Pose, tool: str) -> float | None:
+    """How far (m) the held ``tool``'s `wall_points` reach past the pot's wall (negative: inside
+    it); None with its working point out of the pot, or nothing below the rim."""
+    radial = _farthest_from_centre(layout, grip_pose, tool)
+    return None if radial is None else float(np.linalg.norm(radial)) - layout.pot_radius
+
+
+def deepest_past_the_wall(ik: ArmIK, commands: np.ndarray, tool: str) -> float:
+    """The most (m) that rows of commanded joints put a held ``tool`` past the pot's wall
+    (`past_the_wall`); -inf if none puts it in the pot."""
+    reaches = [past_the_wall(ik.layout, ik.forward(np.asarray(row[:6], dtype=np.float64)), tool) for row in commands]
+    return max((reach for reach in reaches if reach is not None), default=-math.inf)
 
 
 # The hand has closed on a tool when its grip point is this near the tool's rack place (m; the
@@ -273,7 +288,7 @@ def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previo
     if motor_space in FRAMED_SPACES and not frame.identity:
         opening = float(previous[6]) if len(previous) > 6 else float(values[6])
         pose = from_slide_frame(ik.layout, pose, frame, *frame_weights(ik.layout, ik.forward(previous[:6]), opening, motor_space))
-    if wall_margin is not None and held_tool in WALL_TOOLS:
+    if wall_margin is not None and held_tool is not None:
         pose = inside_the_wall(ik.layout, pose, wall_margin, held_tool)
     arm = ik.track(pose, previous[:6])
     return np.concatenate([arm, values[6:7]])

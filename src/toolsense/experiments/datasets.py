@@ -7,8 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.motor_space import SlideFrame, motor_values, slide_frame_of
-from ..control.scripted import ScoopSettings
+from ..control.motor_space import SlideFrame, motor_values, rise_of_press, slide_frame_of
 from ..data.episodes import DatasetError, list_episodes, read_episode
 from ..data.images import ImageSizeError, fit_image_size
 from ..model.config import MOTOR_SOURCES, MOTOR_SPACES
@@ -82,7 +81,7 @@ def demonstrated_slide_frame(layout: KitchenLayout, demonstrator: dict, scoops: 
     ``yaw_deg``; with ``scoops``, the ladle's scoop raised by how far above the shallow bed's its
     lip was aimed (``lip_press_mm``: `scoop_rise`); anything else, none."""
     if scoops and demonstrator.get("tool") == "ladle" and demonstrator.get("lip_press_mm") is not None:
-        return SlideFrame(rise=ScoopSettings().press - float(demonstrator["lip_press_mm"]) / 1000.0)
+        return SlideFrame(rise=rise_of_press(float(demonstrator["lip_press_mm"]) / 1000.0))
     if demonstrator.get("tool") != "turner" or demonstrator.get("target_body") is None:
         return SlideFrame()
     return slide_frame_of(layout, (float(demonstrator["approach_x"]), float(demonstrator["approach_y"])),
