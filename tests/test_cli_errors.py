@@ -102,3 +102,10 @@ def test_an_unknown_line_up_source_is_refused_before_any_trial():
     result = CliRunner().invoke(app, ["evaluate", *STOPS_EARLY[("evaluate",)], "--line-up", "oracle"])
     assert result.exit_code == 2, result.output
     assert "--line-up" in result.output and "camera, simulator" in result.output and "Traceback" not in result.output
+
+
+@pytest.mark.parametrize("value, says", [('{"yaw_rang": [0, 90]}', "unknown field(s) yaw_rang"), ("[-90", "Expecting")])
+def test_bad_line_up_slide_settings_are_refused_before_any_trial(value, says):
+    result = CliRunner().invoke(app, ["evaluate", *STOPS_EARLY[("evaluate",)], "--line-up-slide", value])
+    assert result.exit_code == 2, result.output
+    assert says in result.output and "--line-up-slide" in result.output and "Traceback" not in result.output

@@ -15,6 +15,7 @@ from typer.core import TyperGroup
 from .errors import ToolsenseError
 
 if TYPE_CHECKING:
+    from .control.scripted import SlideSettings
     from .experiments.reproduce import StepDisplay
     from .model import ProgressEvent
 
@@ -249,12 +250,7 @@ def collect(
         settings = dataclasses.replace(settings, joint_error=joint_error,
                                        tracking=TrackingSettings(proportional=recovery_gain))
     if slide is not None:
-        from .control.scripted import SlideSettings
-
-        try:
-            settings = dataclasses.replace(settings, slide=SlideSettings.from_fields(json.loads(slide)))
-        except (ValueError, TypeError) as error:
-            _fail(f"--slide: {error}")
+        settings = dataclasses.replace(settings, slide=_slide_settings(slide, "--slide"))
     if policy is not None:
         from .model import load_model
 
@@ -446,6 +442,18 @@ def _trial_progress(total: int) -> Iterator[Callable[[str], None]]:
         yield lambda line: (progress.console.print(line), progress.advance(task))
 
 
+def _slide_settings(text: str | None, option: str) -> SlideSettings:
+    """The turner's slide settings given as JSON in ``option`` (None: the defaults), or a one-line refusal."""
+    from .control.scripted import SlideSettings
+
+    if text is None:
+        return SlideSettings()
+    try:
+        return SlideSettings.from_fields(json.loads(text))
+    except (ValueError, TypeError) as error:
+        _fail(f"{option}: {error}")
+
+
 def _conditions(text: str) -> tuple[str, ...]:
     """The study conditions named in ``--conditions``, or a one-line refusal."""
     from .experiments.evaluate import CONDITIONS
@@ -484,6 +492,9 @@ def evaluate(
     line_up: str = typer.Option("camera", help="a slide_frame or task_frame model's slide lined up with the blocks "
                                 "the head camera sees, its scoop raised for the bed perception recognised (camera), "
                                 "or both from the truth (simulator: a privileged ceiling)"),
+    line_up_slide: Optional[str] = typer.Option(None, help="the slides the line-up chooses among, as JSON of "
+                                                "control/scripted.py's SlideSettings, e.g. '{\"yaw_range_deg\": [-90, 90]}'; "
+                                                "default: the demonstrator's"),
     wall_margin: Optional[float] = typer.Option(None, min=0.0, max=0.05, help="m: a pose-space model's held turner "
                                                 "blade kept this far inside the pot's wall (the demonstrator's slides: "
                                                 "0.01); default: as generated"),
@@ -512,6 +523,7 @@ def evaluate(
             regression_settings = RegressionSettings.from_fields(json.loads(regression))
         except (ValueError, TypeError) as error:
             _fail(f"--regression: {error}")
+    slide_settings = _slide_settings(line_up_slide, "--line-up-slide")
     chosen = _conditions(conditions)
     pool = _backend(backend, address)
     file = _ingredient_file(ingredients_file)
@@ -520,7 +532,7 @@ def evaluate(
     specs = default_trials(trials, seeds, file)
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
                                 sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up,
-                                wall_margin=wall_margin, ladle_wall_reach=ladle_wall_reach, force_limit=force_limit)
+                                line_up_slide=slide_settings, wall_margin=wall_margin, ladle_wall_reach=ladle_wall_reach, force_limit=force_limit)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

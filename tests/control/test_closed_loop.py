@@ -226,7 +226,8 @@ def test_a_slide_frame_model_lines_its_slide_up_with_the_block_and_leaves_grains
     np.testing.assert_array_equal(again.arrays["command"], bread.arrays["command"])
     rice = loop.run(Kitchen(catalogue["rice"], 300, world), seed=2)
     assert rice.slide_frame == {"offset_x": 0.0, "offset_y": 0.0, "yaw_deg": 0.0, "stretch": 1.0, "rise_mm": 0.0,
-                                "line_up": "camera", "blocks_seen": 0, "wall_margin": None}  # a bed: no block seen
+                                "line_up": "camera", "blocks_seen": 0, "wall_margin": None,
+                                "line_up_slide": {}}  # a bed: no block seen
     assert frame["line_up"] == "camera" and frame["blocks_seen"] == 1
     truth = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5), line_up="simulator")).run(
         Kitchen(catalogue["bread"], 1, world), seed=2).slide_frame
@@ -237,6 +238,23 @@ def test_a_slide_frame_model_lines_its_slide_up_with_the_block_and_leaves_grains
         model.config, model=dataclasses.replace(model.config.model, motor_space="grip_pose")))
     assert ClosedLoop(posed, LoopSettings(search=SearchSettings(fast_max_iterations=5))).run(
         Kitchen(catalogue["bread"], 1, world), seed=2).slide_frame is None
+
+
+def test_the_line_up_chooses_among_the_slides_its_settings_allow(tmp_path):
+    from toolsense.control.scripted import SlideSettings
+
+    model, world = tiny_trained_model(tmp_path, motor_space="slide_frame")
+    kitchen = Kitchen(default_catalogue()["bread"], 1, world)
+    narrow = SlideSettings(yaw_range_deg=(-30.0, 30.0))
+    for source in ("simulator", "camera"):
+        wide = ClosedLoop(model, LoopSettings(line_up=source))
+        wide.prepare(kitchen)
+        kitchen.perception_part(0)  # the block lies where the best slide of all faces away from +y
+        assert abs(math.degrees(wide.line_up(kitchen, 0).yaw)) > 90.0
+        lined = ClosedLoop(model, LoopSettings(line_up=source, line_up_slide=narrow))
+        assert abs(math.degrees(lined.line_up(kitchen, 0).yaw)) <= 33.0  # the range and the demonstrator's 3 deg jitter
+    record = lined.run(kitchen, 0)
+    assert record.slide_frame["line_up_slide"] == {"yaw_range_deg": (-30.0, 30.0)}
 
 
 def test_a_task_frame_model_raises_its_scoop_over_the_deep_bed_perception_recognised(tmp_path):

@@ -23,6 +23,7 @@ from scipy import ndimage
 from ..world.kitchen import Kitchen
 from ..world.layout import KitchenLayout
 from .demonstrator import slide_under
+from .scripted import SlideSettings
 
 CAMERA = "head_camera"
 
@@ -117,10 +118,10 @@ def find_blocks(image: np.ndarray, empty: np.ndarray, camera: CameraGeometry, la
     return blocks
 
 
-def slide_for_seen(layout: KitchenLayout, seen: list[SeenBlock],
-                   rng: np.random.Generator) -> tuple[int, np.ndarray, np.ndarray, float]:
-    """The demonstrator's slide (`slide_under`: block index, start, end, yaw) under the blocks
-    ``seen``, all taken to be the size of their median."""
+def slide_for_seen(layout: KitchenLayout, seen: list[SeenBlock], rng: np.random.Generator,
+                   slide: SlideSettings = SlideSettings()) -> tuple[int, np.ndarray, np.ndarray, float]:
+    """The demonstrator's slide (`slide_under`: block index, start, end, yaw, chosen as ``slide``
+    says) under the blocks ``seen``, all taken to be the size of their median."""
     size = np.median(np.array([block.size for block in seen]), axis=0)
     return slide_under(layout, np.array([block.position for block in seen]), np.array([block.yaw for block in seen]),
-                       (float(size[0]), float(size[1])), rng)
+                       (float(size[0]), float(size[1])), rng, slide=slide)

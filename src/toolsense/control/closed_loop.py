@@ -54,6 +54,7 @@ from ..world.truth import KitchenTruth
 from .block_finder import CameraGeometry, empty_pot_view, find_blocks, slide_for_seen
 from .demonstrator import block_slide
 from .motor_space import FRAMED_SPACES, SlideFrame, joint_targets, motor_values, scoop_rise, slide_frame_of, tool_in_hand
+from .scripted import SlideSettings
 
 LINE_UP_STREAM = 0x511DE  # `ClosedLoop.line_up`'s generator: the trial's seed and this stream
 LINE_UP_SOURCES = ("camera", "simulator")
@@ -86,6 +87,9 @@ class LoopSettings:
     # blocks the head camera sees (`toolsense.control.block_finder`), or "simulator", their true
     # poses (a privileged view: the frame's ceiling)
     line_up: str = "camera"
+    # the slides the line-up chooses among, as the demonstrator does (`slide_under`): its
+    # directions (``yaw_range_deg``) and what it prefers
+    line_up_slide: SlideSettings = SlideSettings()
     # a pose-space model's held turner: its blade kept this far (m) inside the pot's wall, as the
     # demonstrator ends its slides (`toolsense.control.motor_space.inside_the_wall`); None: as generated
     wall_margin: float | None = None
@@ -295,13 +299,13 @@ class ClosedLoop:
             if self.settings.line_up == "simulator":
                 if kitchen.ingredient.kind is not Kind.BLOCK:
                     return self._frame
-                _, start, end, yaw = block_slide(kitchen, rng)
+                _, start, end, yaw = block_slide(kitchen, rng, slide=self.settings.line_up_slide)
             else:
                 seen = find_blocks(kitchen.render(), empty_pot_view(kitchen), CameraGeometry.of(kitchen), kitchen.layout)
                 self._blocks_seen = len(seen)
                 if not seen:
                     return self._frame
-                _, start, end, yaw = slide_for_seen(kitchen.layout, seen, rng)
+                _, start, end, yaw = slide_for_seen(kitchen.layout, seen, rng, self.settings.line_up_slide)
         except IKError:
             return self._frame
         slide = slide_frame_of(kitchen.layout, (float(start[0]), float(start[1])), (float(end[0]), float(end[1])), yaw)
@@ -390,7 +394,8 @@ class ClosedLoop:
             regressions=motion.regressions,
             final_slow_state=None if motion.regressions is None else [float(v) for v in motion.slow_state],
             slide_frame=({**self._frame.to_dict(), "line_up": self.settings.line_up, "blocks_seen": self._blocks_seen,
-                          "wall_margin": self.settings.wall_margin}
+                          "wall_margin": self.settings.wall_margin,
+                          "line_up_slide": self.settings.line_up_slide.changes()}
                          if self.motor_space in FRAMED_SPACES else None),
             guards=self.settings.guards(),
             arrays=arrays,

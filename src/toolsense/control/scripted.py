@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -240,6 +241,11 @@ class SlideSettings:
         if unknown:
             raise ValueError(f"slide settings: unknown field(s) {', '.join(sorted(unknown))}")
         return cls(**fields)
+
+    def changes(self) -> dict[str, Any]:
+        """The fields set otherwise than by default, by name (what a record keeps of them)."""
+        default = type(self)()
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(default, f.name)}
 
     def yaws(self) -> np.ndarray:
         """The candidate directions (rad)."""

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
 from ..atomic import atomic_path, read_json
+from ..control.scripted import SlideSettings
 from ..world import Catalogue, default_catalogue, world_preset
 from ..world.judge import STAGES
 from .pool import Backend, run_groups
@@ -67,6 +68,7 @@ class EvaluateSettings:
     sensor_balance: str = "sum"  # Eq. 8's weighting of the modalities (``SearchSettings.sensor_balance``)
     regression: RegressionSettings | None = None  # Cs(0) searched again during the motion (``LoopSettings``)
     line_up: str = "camera"  # a slide-frame model's slide lined up from the camera or the simulator (``LoopSettings``)
+    line_up_slide: SlideSettings = SlideSettings()  # the slides it chooses among (``LoopSettings``)
     wall_margin: float | None = None  # m: a held turner's blade kept inside the pot's wall (``LoopSettings``)
     ladle_wall_reach: float | None = None  # m: how far past the wall a held ladle's cup may go (``LoopSettings``)
     force_limit: float | None = None  # N: the arm eases off beyond it (``LoopSettings``)
@@ -120,6 +122,7 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                                               generation_feedback_rate=settings.generation_feedback_rate,
                                               entry_feedback_rate=settings.entry_feedback_rate,
                                               regression=settings.regression, line_up=settings.line_up,
+                                              line_up_slide=settings.line_up_slide,
                                               wall_margin=settings.wall_margin,
                                               ladle_wall_reach=settings.ladle_wall_reach,
                                               force_limit=settings.force_limit))
