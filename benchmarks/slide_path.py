@@ -7,7 +7,9 @@ The trial runs as a study runs it (fast search, the model's feedback rate; ``--l
 slide-frame model) with its commands kept; the demonstrator then plans the same world after the
 same stirring. Prints every 6th motion step from the approach to the lift: the blade centre of
 the turner the commands would hold (mm from the pot's centre and bottom), the model's and the
-plan's, and the gripper opening; then the verdict, the frame, the lowest blade and the largest
+plan's, the gripper opening, the slide frame's weight (read from the command before, as the
+loop weighs it) and the largest change of a joint's command in that step (the kitchen clips
+each to its top speed, 0.5 rad per step); then the verdict, the frame, the lowest blade and the largest
 horizontal distance between the two paths over the slide.
 """
 
@@ -21,7 +23,7 @@ import torch
 import toolsense  # noqa: F401
 from toolsense.control.closed_loop import ClosedLoop, LoopSettings
 from toolsense.control.demonstrator import Demonstrator
-from toolsense.control.motor_space import deepest_past_the_wall
+from toolsense.control.motor_space import FRAMED_SPACES, deepest_past_the_wall, frame_weights
 from toolsense.model import load_model
 from toolsense.world import Kitchen, default_catalogue, world_preset
 from toolsense.world.kinematics import ArmIK, held_tool_point
@@ -39,6 +41,8 @@ def main() -> None:
     parser.add_argument("--force-limit", type=float, default=None)
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--tool", default="turner", choices=("turner", "ladle"))
+    parser.add_argument("--steps", default="60:170", help="FROM:TO, the motion steps printed")
+    parser.add_argument("--every", type=int, default=6, help="print every N-th of those steps")
     args = parser.parse_args()
     torch.set_num_threads(1)  # as a study's workers run: a trial's sums, and so its outcome, depend on it
     model = load_model(args.model)
@@ -53,10 +57,15 @@ def main() -> None:
     origin = np.r_[planning.layout.pot_center, planning.layout.pot_bottom_z]
     ours = np.array([held_tool_point(ik.forward(row[:6]), args.tool) for row in record.arrays["command"]]) - origin
     theirs = np.array([held_tool_point(ik.forward(row[:6]), args.tool) for row in plan]) - origin
-    print(f"step   model's {args.tool} (mm)    plan's {args.tool} (mm)   opening")
-    for step in range(60, 170, 6):
+    commands = record.arrays["command"]
+    # what the loop weighed each step's generated pose with: the command in force before it
+    weights = [frame_weights(ik.layout, ik.forward(before[:6]), float(before[6]), model.config.model.motor_space)[0]
+               if model.config.model.motor_space in FRAMED_SPACES else 0.0 for before in np.vstack([commands[:1], commands[:-1]])]
+    first, last = (int(part) for part in args.steps.split(":"))
+    print(f"step   model's {args.tool} (mm)    plan's {args.tool} (mm)   opening  frame weight  largest joint step (rad)")
+    for step in range(max(first, 1), min(last, len(commands)), args.every):
         print(f"{step:4d}  {np.round(1000 * ours[step]).astype(int)!s:>20}  {np.round(1000 * theirs[step]).astype(int)!s:>20}"
-              f"  {record.arrays['command'][step, 6]:.3f}")
+              f"  {commands[step, 6]:.3f}    {weights[step]:.2f}          {np.abs(commands[step, :6] - commands[step - 1, :6]).max():.3f}")
     low = slice(60, 170)
     in_slide = np.flatnonzero(theirs[low, 2] < 0.005) + 60
     apart = np.linalg.norm(ours[in_slide, :2] - theirs[in_slide, :2], axis=1)
