@@ -59,8 +59,9 @@ def main() -> None:
     theirs = np.array([held_tool_point(ik.forward(row[:6]), args.tool) for row in plan]) - origin
     commands = record.arrays["command"]
     # what the loop weighed each step's generated pose with: the command in force before it
-    weights = [frame_weights(ik.layout, ik.forward(before[:6]), float(before[6]), model.config.model.motor_space)[0]
-               if model.config.model.motor_space in FRAMED_SPACES else 0.0 for before in np.vstack([commands[:1], commands[:-1]])]
+    space = model.config.model.motor_space
+    weights = [frame_weights(ik.layout, ik.forward(before[:6]), float(before[6]), space)[0] if space in FRAMED_SPACES
+               else 0.0 for before in np.vstack([commands[:1], commands[:-1]])]
     first, last = (int(part) for part in args.steps.split(":"))
     print(f"step   model's {args.tool} (mm)    plan's {args.tool} (mm)   opening  frame weight  largest joint step (rad)")
     for step in range(max(first, 1), min(last, len(commands)), args.every):

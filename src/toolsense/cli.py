@@ -532,7 +532,8 @@ def evaluate(
     specs = default_trials(trials, seeds, file)
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
                                 sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up,
-                                line_up_slide=slide_settings, wall_margin=wall_margin, ladle_wall_reach=ladle_wall_reach, force_limit=force_limit)
+                                line_up_slide=slide_settings, wall_margin=wall_margin,
+                                ladle_wall_reach=ladle_wall_reach, force_limit=force_limit)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

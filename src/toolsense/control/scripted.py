@@ -245,7 +245,8 @@ class SlideSettings:
     def changes(self) -> dict[str, Any]:
         """The fields set otherwise than by default, by name (what a record keeps of them)."""
         default = type(self)()
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(default, f.name)}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if getattr(self, f.name) != getattr(default, f.name)}
 
     def yaws(self) -> np.ndarray:
         """The candidate directions (rad)."""
