@@ -240,6 +240,39 @@ def test_a_slide_frame_model_lines_its_slide_up_with_the_block_and_leaves_grains
         Kitchen(catalogue["bread"], 1, world), seed=2).slide_frame is None
 
 
+@pytest.mark.parametrize("source", ["command", "observed"])
+def test_a_slide_frame_weighs_each_live_row_by_the_row_before_it_as_its_training_data(tmp_path, monkeypatch, source):
+    from toolsense.control import motor_space
+    from toolsense.control.motor_space import SlideFrame
+
+    model, world = tiny_trained_model(tmp_path, motor_space="slide_frame")
+    model = dataclasses.replace(model, config=dataclasses.replace(
+        model.config, model=dataclasses.replace(model.config.model, motor_source=source)))
+    # a weight that changes from step to step wherever the arm is (the real one is 0 out of the pot)
+    monkeypatch.setattr(motor_space, "frame_weights",
+                        lambda layout, pose, opening, space: (0.5 + 0.5 * math.sin(40.0 * float(pose.position[0])), 0.0))
+    kitchen = Kitchen(default_catalogue()["bread"], 1, world)
+    loop = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5), close_below=None,
+                                          regression=RegressionSettings(first_step=1000)))  # keeps the live rows
+    kitchen.reset(2)
+    loop.prepare(kitchen)
+    commands: list[np.ndarray] = []
+    stirring = kitchen.stir(on_step=lambda _: commands.append(kitchen.command))
+    observed, search = loop.perceive(kitchen, 2, stirring, commands)
+    loop._frame = SlideFrame(offset=(0.02, -0.01), yaw=1.0, stretch=1.2)
+    generator = MotionGenerator(loop, search.slow_state, observed, world.stir_steps)
+    sensed, sent = [], []
+    for _ in range(world.motion_steps):
+        observation = kitchen.step(generator.command(kitchen.command[:7]))
+        generator.observe(observation, kitchen.command)
+        sensed.append(observation)
+        sent.append(kitchen.command)
+    rows = generator.inputs[world.stir_steps:].numpy()
+    np.testing.assert_allclose(rows[1:], loop.io_rows(sensed[1:], sent[1:], sent[0] if source == "command" else sensed[0].joints),
+                               atol=1e-5)  # each row seen through the frame at the weight of the one before it
+    assert not np.allclose(rows[1:], loop.io_rows(sensed[1:], sent[1:]), atol=1e-5)  # the weight matters here
+
+
 def test_the_line_up_chooses_among_the_slides_its_settings_allow(tmp_path):
     from toolsense.control.scripted import SlideSettings
 

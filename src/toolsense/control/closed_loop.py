@@ -206,15 +206,15 @@ class ClosedLoop:
 
         ``commands[t]`` is the action in force when ``observations[t]`` was taken; the motor
         values are those commands' joints and opening, or the measured ones, as the model was
-        trained (``ModelConfig.motor_source``); ``before``, the one in force before ``commands[0]``
-        (a slide frame weighs each row by the one before it, `motor_values`).
+        trained (``ModelConfig.motor_source``); ``before``, the motor values before the first row's
+        (the command in force before ``commands[0]``, or the joints measured before
+        ``observations[0]``): a slide frame weighs each row by the one before it, `motor_values`.
         """
         motor = (np.stack([c[:7] for c in commands]) if self.model.config.model.motor_source == "command"
                  else np.stack([o.joints for o in observations]))
         blocks = {
             "motor": motor_values(self._arm_ik, motor, self.motor_space, self._frame,
-                                  None if before is None or self.model.config.model.motor_source != "command"
-                                  else np.asarray(before)[:7]),
+                                  None if before is None else np.asarray(before)[:7]),
             "grip": np.stack([o.grip for o in observations]),
             "force": np.stack([o.force for o in observations]),
             "tactile": np.stack([o.tactile for o in observations]),
@@ -450,7 +450,9 @@ class MotionGenerator:
         loop = self.loop
         mtrnn = loop.model.mtrnn
         with torch.no_grad():
-            live = torch.as_tensor(loop.io_rows([observation], [command], self._before), dtype=torch.float32,
+            before = (self._before if loop.model.config.model.motor_source == "command"
+                      else None if self._sensed is None else self._sensed.joints)
+            live = torch.as_tensor(loop.io_rows([observation], [command], before), dtype=torch.float32,
                                    device=loop.model.device)
             self.internal = mtrnn.step(self.internal, mix_feedback(self.prediction, live, loop.generation_rate))
             self.prediction = mtrnn.prediction(self.internal)
