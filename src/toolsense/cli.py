@@ -7,7 +7,7 @@ import math
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Iterator, Optional
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Optional
 
 import typer
 from typer.core import TyperGroup
@@ -446,10 +446,13 @@ def _slide_settings(text: str | None, option: str) -> SlideSettings:
     """The turner's slide settings given as JSON in ``option`` (None: the defaults), or a one-line refusal."""
     from .control.scripted import SlideSettings
 
-    if text is None:
-        return SlideSettings()
+    return SlideSettings() if text is None else _json_settings(text, option, SlideSettings.from_fields)
+
+
+def _json_settings(text: str, option: str, build: Callable[[dict], Any]) -> Any:
+    """Settings built from the JSON given in ``option``, or a one-line refusal naming it."""
     try:
-        return SlideSettings.from_fields(json.loads(text))
+        return build(json.loads(text))
     except (ValueError, TypeError) as error:
         _fail(f"{option}: {error}")
 
@@ -519,10 +522,7 @@ def evaluate(
     if regression is not None:
         from .perception.error_regression import RegressionSettings
 
-        try:
-            regression_settings = RegressionSettings.from_fields(json.loads(regression))
-        except (ValueError, TypeError) as error:
-            _fail(f"--regression: {error}")
+        regression_settings = _json_settings(regression, "--regression", RegressionSettings.from_fields)
     slide_settings = _slide_settings(line_up_slide, "--line-up-slide")
     chosen = _conditions(conditions)
     pool = _backend(backend, address)

@@ -200,6 +200,13 @@ class ClosedLoop:
         if self.motor_space != "joints" and (self._arm_ik is None or self._arm_ik.layout != layout):
             self._arm_ik = ArmIK(layout)
 
+    def raw_motor(self, observations: list[Observation], commands: list[np.ndarray]) -> np.ndarray:
+        """(T, 7) the motor values the model was trained on (``ModelConfig.motor_source``), before
+        its motor space: the commands' joints and opening, or the measured ones."""
+        if self.model.config.model.motor_source == "command":
+            return np.stack([np.asarray(c)[:7] for c in commands])
+        return np.stack([o.joints for o in observations])
+
     def io_rows(self, observations: list[Observation], commands: list[np.ndarray],
                 before: np.ndarray | None = None) -> np.ndarray:
         """The (T, io) matrix in the model's layout: CAE features and scaled data.
@@ -210,10 +217,8 @@ class ClosedLoop:
         (the command in force before ``commands[0]``, or the joints measured before
         ``observations[0]``): a slide frame weighs each row by the one before it, `motor_values`.
         """
-        motor = (np.stack([c[:7] for c in commands]) if self.model.config.model.motor_source == "command"
-                 else np.stack([o.joints for o in observations]))
         blocks = {
-            "motor": motor_values(self._arm_ik, motor, self.motor_space, self._frame,
+            "motor": motor_values(self._arm_ik, self.raw_motor(observations, commands), self.motor_space, self._frame,
                                   None if before is None else np.asarray(before)[:7]),
             "grip": np.stack([o.grip for o in observations]),
             "force": np.stack([o.force for o in observations]),
@@ -450,8 +455,7 @@ class MotionGenerator:
         loop = self.loop
         mtrnn = loop.model.mtrnn
         with torch.no_grad():
-            before = (self._before if loop.model.config.model.motor_source == "command"
-                      else None if self._sensed is None else self._sensed.joints)
+            before = None if self._sensed is None else loop.raw_motor([self._sensed], [self._before])[0]
             live = torch.as_tensor(loop.io_rows([observation], [command], before), dtype=torch.float32,
                                    device=loop.model.device)
             self.internal = mtrnn.step(self.internal, mix_feedback(self.prediction, live, loop.generation_rate))
