@@ -674,6 +674,11 @@ def experiment_ablation(
     sets: Optional[str] = typer.Option(None, help="input sets, separated by ';' (default: the paper's five, "
                                        "image,force,tactile;image,force;image,tactile;image;force,tactile)"),
     workers: int = typer.Option(2, min=1, max=256, help="worker processes"),
+    study: Optional[Path] = typer.Option(None, help="with --recipe: that model's finished study of the same trials "
+                                         "(from `toolsense evaluate`), used for its set instead of running its "
+                                         "trials again"),
+    wall_margin: Optional[float] = typer.Option(None, min=0.0, max=0.05, help="m: as `toolsense evaluate "
+                                                "--wall-margin`, for every set's trials; default: as generated"),
 ) -> None:
     """Experiment 2: one model per input set, each run on the trained ingredients; writes OUT/report.md."""
     from .experiments.ablation import INPUT_SETS, ablation as run_ablation, recipe_of
@@ -689,16 +694,27 @@ def experiment_ablation(
     world_preset(world)
     specs = default_trials(trials, seeds)
     trained: dict[str, Path] = {}
+    given_studies: dict[str, Path] = {}
     if recipe is None:
+        if study is not None:
+            _fail("--study: it is the --recipe model's study; give --recipe as well")
         config = model_preset(preset)
         described = f"model preset `{preset}`"
     else:
         config, own_set = recipe_of(recipe)
         trained[own_set] = recipe
         described = f"the recipe of `{recipe}` (its input set is that model)"
+        if study is not None:
+            if not (study / "summary.json").is_file():
+                _fail(f"{study}: no summary.json (not a study folder from `toolsense evaluate`)")
+            given_studies[own_set] = study
+            described += f", its study `{study}`"
+    if wall_margin is not None:
+        described += f", wall margin {wall_margin:g} m"
     _output_folder(out)
+    settings = EvaluateSettings(world_preset=world, wall_margin=wall_margin)
     studies = run_ablation(data, out, specs, recipe=config, input_sets=chosen, workers=workers,
-                           settings=EvaluateSettings(world_preset=world), trained=trained, progress=typer.echo)
+                           settings=settings, trained=trained, studies=given_studies, progress=typer.echo)
     report = write_report(out, {}, None, [f"Modality ablation: {described}, world `{world}`, "
                                           f"trials `{trials}`, {seeds} seed(s)."], ablation=studies)
     typer.echo(f"report: {report}")

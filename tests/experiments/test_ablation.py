@@ -63,6 +63,27 @@ def test_ablation_takes_a_finished_models_recipe(tmp_path):
     assert trained["model"]["modalities"] == {"image": False, "force": True, "tactile": True}
     assert "the recipe of" in (out / "report.md").read_text()
 
+    # --study: the recipe model's own finished study stands for its set (its trials are not run
+    # again); --wall-margin reaches every set's trials
+    study = tmp_path / "study"
+    evaluate = ["evaluate", "--model", str(changed / "model"), "--out", str(study), "--preset", "tiny",
+                "--trials", "rice", "--seeds", "1", "--conditions", "fast", "--workers", "1"]
+    assert CliRunner().invoke(app, evaluate).exit_code == 0
+    before = {path.name: path.read_bytes() for path in (study / "fast").glob("*.json")}
+    given = tmp_path / "given"
+    result = CliRunner().invoke(app, [*command[:4], "--out", str(given), *command[6:], "--study", str(study),
+                                      "--wall-margin", "0.01"])
+    assert result.exit_code == 0, result.output
+    assert not (given / "image+force+tactile").exists()
+    assert {path.name: path.read_bytes() for path in (study / "fast").glob("*.json")} == before
+    records = [json.loads(path.read_text()) for path in (given / "force+tactile" / "eval" / "fast").glob("*.json")]
+    assert len(records) == 2 and all(record["guards"]["wall_margin"] == 0.01 for record in records)
+    report = (given / "report.md").read_text()
+    assert f"its study `{study}`" in report and "wall margin 0.01 m" in report
+    no_recipe = CliRunner().invoke(app, ["experiment", "ablation", "--data", str(tmp_path / "tiny" / "data"),
+                                         "--out", str(tmp_path / "none"), "--study", str(study)])
+    assert no_recipe.exit_code == 2 and "--study" in no_recipe.output and "Traceback" not in no_recipe.output
+
     other = tmp_path / "other"
     other.mkdir()
     shutil.copy(tmp_path / "tiny" / "data" / "rice_300_rep0.h5", other)  # one of the two episodes only
