@@ -507,6 +507,9 @@ def evaluate(
     force_limit: Optional[float] = typer.Option(None, min=1.0, help="N: where the wrist feels more, the arm eases off "
                                                 "(the next joint targets drawn toward the measured joints); the "
                                                 "demonstrations reach 8-60 N; default: as generated"),
+    ensemble: Optional[str] = typer.Option(None, help="more model folders, comma-separated, that drive beside MODEL "
+                                           "as one policy: each searches its own Cs(0), the majority by the tool "
+                                           "recognised drives, their commands averaged; default: MODEL alone"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
@@ -528,12 +531,16 @@ def evaluate(
     pool = _backend(backend, address)
     file = _ingredient_file(ingredients_file)
     world_preset(preset)
-    load_model(model)  # refuse a bad model folder here, not in every worker
+    members = tuple(item.strip() for item in (ensemble or "").split(",") if item.strip())
+    for folder in (model, *members):
+        load_model(folder)  # refuse a bad model folder here, not in every worker
+    if ensemble is not None and not members:
+        _fail("--ensemble: expected model folders separated by commas")
     specs = default_trials(trials, seeds, file)
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
                                 sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up,
                                 line_up_slide=slide_settings, wall_margin=wall_margin,
-                                ladle_wall_reach=ladle_wall_reach, force_limit=force_limit)
+                                ladle_wall_reach=ladle_wall_reach, force_limit=force_limit, ensemble=members)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

@@ -67,7 +67,7 @@ def test_ablation_takes_a_finished_models_recipe(tmp_path):
     # again); --wall-margin reaches every set's trials
     study = tmp_path / "study"
     evaluate = ["evaluate", "--model", str(changed / "model"), "--out", str(study), "--preset", "tiny",
-                "--trials", "rice", "--seeds", "1", "--conditions", "fast", "--workers", "1"]
+                "--trials", "rice", "--seeds", "1", "--conditions", "fast", "--workers", "1", "--wall-margin", "0.01"]
     assert CliRunner().invoke(app, evaluate).exit_code == 0
     before = {path.name: path.read_bytes() for path in (study / "fast").glob("*.json")}
     given = tmp_path / "given"
@@ -80,6 +80,9 @@ def test_ablation_takes_a_finished_models_recipe(tmp_path):
     assert len(records) == 2 and all(record["guards"]["wall_margin"] == 0.01 for record in records)
     report = (given / "report.md").read_text()
     assert f"its study `{study}`" in report and "wall margin 0.01 m" in report
+    mixed = CliRunner().invoke(app, [*command[:4], "--out", str(tmp_path / "mixed"), *command[6:], "--study",
+                                     str(study)])  # the study ran with the margin, the other sets would not
+    assert mixed.exit_code == 2 and "settings.wall_margin" in mixed.output and "Traceback" not in mixed.output
     no_recipe = CliRunner().invoke(app, ["experiment", "ablation", "--data", str(tmp_path / "tiny" / "data"),
                                          "--out", str(tmp_path / "none"), "--study", str(study)])
     assert no_recipe.exit_code == 2 and "--study" in no_recipe.output and "Traceback" not in no_recipe.output

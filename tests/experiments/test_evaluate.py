@@ -57,6 +57,42 @@ def test_a_study_records_every_trial_resumes_and_repeats_byte_for_byte(model_dir
             assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
 
 
+def test_a_study_resumed_under_other_settings_or_another_model_is_refused_before_any_trial(model_dir, tmp_path):
+    """Resuming must never mix two studies' records: ``study.json`` names what they rest on."""
+    import dataclasses
+
+    import torch
+
+    from toolsense.experiments.evaluate import STUDY_JSON, StudyMismatchError
+    from toolsense.model import load_model
+
+    out, spec = tmp_path / "study", [SPECS[0]]
+    evaluate(model_dir, out, spec, ("mean",), workers=1, settings=TINY)
+    record = (out / "mean" / f"{SPECS[0].stem}.json").read_bytes()
+    manifest = json.loads((out / STUDY_JSON).read_text())
+    assert manifest["settings"]["world_preset"] == "tiny" and len(manifest["model_weights"]) == 64
+    with pytest.raises(StudyMismatchError, match=r"study\.json: field 'settings\.wall_margin'"):
+        evaluate(model_dir, out, SPECS, ("mean",), workers=1, settings=dataclasses.replace(TINY, wall_margin=0.01))
+    other = load_model(model_dir)
+    with torch.no_grad():
+        other.mtrnn.weight.add_(0.01)
+    other_dir = save_model(other, tmp_path / "other")
+    with pytest.raises(StudyMismatchError, match="field 'model_weights'"):
+        evaluate(other_dir, out, SPECS, ("mean",), workers=1, settings=TINY)
+    assert not (out / "mean" / f"{SPECS[1].stem}.json").exists()  # refused before any trial ran
+    assert (out / "mean" / f"{SPECS[0].stem}.json").read_bytes() == record
+    ran: list[str] = []
+    evaluate(model_dir, out, spec, ("mean",), workers=1, settings=TINY, progress=ran.append)
+    assert ran == []  # the same study resumes as before
+
+    manifest["settings"].pop("force_limit")  # a manifest written before a setting existed: its default
+    (out / STUDY_JSON).write_text(json.dumps(manifest))
+    evaluate(model_dir, out, spec, ("mean",), workers=1, settings=TINY)
+    (out / STUDY_JSON).write_text("{ not json")
+    with pytest.raises(StudyMismatchError, match="not a study manifest"):
+        evaluate(model_dir, out, spec, ("mean",), workers=1, settings=TINY)
+
+
 def test_unstable_physics_is_retried_and_counted_apart(model_dir, tmp_path, monkeypatch):
     from toolsense.control.closed_loop import ClosedLoop
 
@@ -102,7 +138,33 @@ def test_evaluate_command_refuses_bad_conditions_and_models(model_dir, tmp_path)
     assert bad.exit_code == 2 and "guess" in bad.output and "Traceback" not in bad.output
     missing = runner.invoke(app, ["evaluate", "--model", str(tmp_path / "nope"), "--out", str(tmp_path)])
     assert missing.exit_code == 2 and "nope" in missing.output
+    member = runner.invoke(app, ["evaluate", "--model", str(model_dir), "--out", str(tmp_path),
+                                 "--ensemble", str(tmp_path / "gone")])
+    assert member.exit_code == 2 and "gone" in member.output and "Traceback" not in member.output
     assert not (tmp_path / "summary.json").exists()
+
+
+def test_an_ensemble_study_records_its_members(model_dir, tmp_path):
+    import dataclasses
+
+    import torch
+
+    from toolsense.experiments.evaluate import STUDY_JSON, StudyMismatchError
+    from toolsense.model import load_model
+
+    other = load_model(model_dir)
+    with torch.no_grad():
+        other.mtrnn.weight.add_(0.05)
+    member = str(save_model(other, tmp_path / "member"))
+    settings = dataclasses.replace(TINY, ensemble=(member,))
+    summary = evaluate(model_dir, tmp_path / "study", [SPECS[0]], ("fast",), workers=1, settings=settings)
+    record = json.loads((tmp_path / "study" / "fast" / f"{SPECS[0].stem}.json").read_text())
+    assert [entry["model"] for entry in record["ensemble"]] == [str(model_dir), member]
+    assert summary["model"]["ensemble"] == [str(model_dir), member]
+    manifest = json.loads((tmp_path / "study" / STUDY_JSON).read_text())
+    assert manifest["settings"]["ensemble"] == [member] and len(manifest["ensemble_weights"]) == 1
+    with pytest.raises(StudyMismatchError, match="settings.ensemble"):
+        evaluate(model_dir, tmp_path / "study", [SPECS[0]], ("fast",), workers=1, settings=TINY)
 
 
 def test_a_world_the_model_cannot_see_is_refused_before_any_trial(model_dir, tmp_path, monkeypatch):

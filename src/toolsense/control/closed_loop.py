@@ -153,6 +153,10 @@ class TrialRecord:
     # the guards on the commands (``LoopSettings.wall_margin``, ``ladle_wall_reach``, ``force_limit``);
     # None: none was set
     guards: dict[str, float | None] | None = None
+    # an ensemble's trial (`toolsense.control.ensemble`): per member its model, the Cs(0) it found,
+    # the pair it recognised and the tool that calls for, and whether it drove the motion; the
+    # keys above are the first driving member's. None: one model
+    ensemble: list[dict[str, Any]] | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
@@ -267,12 +271,13 @@ class ClosedLoop:
     def run(self, kitchen: Kitchen, seed: int, keep_arrays: bool = False) -> TrialRecord:
         """One trial: the five steps of this module's docstring."""
         self.check_world(kitchen.config)
-        stirring, stirring_commands = self._stir(kitchen, seed)
+        stirring, stirring_commands = self.stir(kitchen, seed)
         observed, search = self.perceive(kitchen, seed, stirring, stirring_commands)
         kitchen.remove_spatula()  # the gap
         self.line_up(kitchen, seed, self.model.latent_codes[search.nearest_training])
-        motion = self._generate_motion(kitchen, search.slow_state, observed, keep_arrays)
-        return self._record(kitchen, seed, search, observed, stirring, motion)
+        generator = MotionGenerator(self, search.slow_state, observed, kitchen.config.stir_steps)
+        motion = self.generate_motion(kitchen, generator, keep_arrays)
+        return self.record(kitchen, seed, search, observed, stirring, motion)
 
     def prepare(self, kitchen: Kitchen) -> None:
         """Before a trial's stirring: the gripper latch open, the arm of this kitchen's layout,
@@ -335,7 +340,7 @@ class ClosedLoop:
                                rng=baseline_generator(kitchen.ingredient.name, kitchen.amount, seed))
         return observed, search
 
-    def _stir(self, kitchen: Kitchen, seed: int) -> tuple[list[Observation], list[np.ndarray]]:
+    def stir(self, kitchen: Kitchen, seed: int) -> tuple[list[Observation], list[np.ndarray]]:
         """Step 1: reset, stir, and keep what the robot sensed and the commands in force."""
         kitchen.reset(seed)
         self.prepare(kitchen)
@@ -343,10 +348,9 @@ class ClosedLoop:
         stirring = kitchen.stir(on_step=lambda _: commands.append(kitchen.command))
         return stirring, commands
 
-    def _generate_motion(self, kitchen: Kitchen, slow_state: np.ndarray, observed: np.ndarray,
-                         keep_arrays: bool) -> _Motion:
-        """Step 4, judged as it goes (step 5's monitor watches every step)."""
-        generator = MotionGenerator(self, slow_state, observed, kitchen.config.stir_steps)
+    def generate_motion(self, kitchen: Kitchen, generator: MotionGenerator | Any, keep_arrays: bool) -> _Motion:
+        """Step 4, judged as it goes (step 5's monitor watches every step). ``generator``: a
+        `MotionGenerator`, or anything with its ``command`` and ``observe`` (an ensemble's)."""
         motion = _Motion(TrialMonitor(KitchenTruth(kitchen), self.settings.judge), kept=keep_arrays)
         for _ in range(kitchen.config.motion_steps):
             tick = time.perf_counter()
@@ -367,8 +371,8 @@ class ClosedLoop:
             motion.regressions, motion.slow_state = generator.regressions, generator.slow_state
         return motion
 
-    def _record(self, kitchen: Kitchen, seed: int, search: SearchResult, observed: np.ndarray,
-                stirring: list[Observation], motion: _Motion) -> TrialRecord:
+    def record(self, kitchen: Kitchen, seed: int, search: SearchResult, observed: np.ndarray,
+               stirring: list[Observation], motion: _Motion) -> TrialRecord:
         """Step 5: the judge's verdict with what the search found and the motion cost."""
         record = motion.monitor.verdict()
         nearest = self.model.latent_codes[search.nearest_training]

@@ -19,7 +19,7 @@ from ..model.checkpoint import MODEL_JSON, load_model
 from ..model.config import EXPERIMENT_2_INPUT_SETS, Modalities, RunConfig
 from ..model.training import TrainingStateError, data_fingerprint, train_model
 from .datasets import load_sequences
-from .evaluate import EvaluateSettings, TrialSpec, evaluate
+from .evaluate import EvaluateSettings, TrialSpec, check_study, evaluate, study_identity
 
 # The paper's input sets (motor and grip always enter), in the CLI's spelling.
 INPUT_SETS = tuple(",".join(modalities.names) for modalities in EXPERIMENT_2_INPUT_SETS)
@@ -59,6 +59,9 @@ def ablation(data: Path, out: Path, specs: list[TrialSpec], *, recipe: RunConfig
         if load_model(folder, device="cpu").data_fingerprint != fingerprint:
             raise TrainingStateError(f"{folder / MODEL_JSON}: field 'training_data.fingerprint': "
                                      f"it was trained on other data than {data}")
+    for name, study in (studies or {}).items():  # a given study resumed under other settings: refused now
+        if name in given:
+            check_study(Path(study), study_identity(given[name], ("fast",), settings, None))
     found: dict[str, Path] = {}
     for name in input_sets:
         folder = out / set_folder(name)

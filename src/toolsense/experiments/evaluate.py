@@ -11,6 +11,11 @@ same command skips finished trials and an interrupted study resumes where it sto
 hold no wall-clock times, so the same command with the same seeds writes byte-identical records;
 times go to the summary.
 
+A study folder keeps what its records rest on in ``OUT/study.json``: the settings (world, search
+balance, feedback rates, line-up, guards, retries), the model's weights (a digest) and the
+ingredient file's. A run into a folder written under other ones is refused before a trial runs,
+naming the field, so that resuming can never mix records of two studies in one summary.
+
 Unstable physics (NaN, a body shot off, solver warnings) makes a trial *invalid*, not failed: it
 is retried with the next derived seed up to ``invalid_retries`` times (the seeds tried are in the
 record), and a trial that never ran cleanly is counted apart from successes and failures.
@@ -18,6 +23,8 @@ record), and a trial that never ran cleanly is counted apart from successes and 
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import math
 from collections import Counter
@@ -27,6 +34,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from ..atomic import atomic_path, read_json
 from ..control.scripted import SlideSettings
+from ..errors import ToolsenseError
 from ..world import Catalogue, default_catalogue, world_preset
 from ..world.judge import STAGES
 from .pool import Backend, run_groups
@@ -34,6 +42,8 @@ from .pool import Backend, run_groups
 if TYPE_CHECKING:
     from ..perception import SearchSettings
     from ..perception.error_regression import RegressionSettings
+
+STUDY_JSON = "study.json"
 
 CONDITIONS = ("fast", "fast_from_zero", "fast_from_random", "paper", "nearest", "random", "mean", "demonstrator")
 
@@ -72,6 +82,65 @@ class EvaluateSettings:
     wall_margin: float | None = None  # m: a held turner's blade kept inside the pot's wall (``LoopSettings``)
     ladle_wall_reach: float | None = None  # m: how far past the wall a held ladle's cup may go (``LoopSettings``)
     force_limit: float | None = None  # N: the arm eases off beyond it (``LoopSettings``)
+    # more model folders that drive beside the study's model as one policy (`toolsense.control.ensemble`);
+    # (): the study's model alone
+    ensemble: tuple[str, ...] = ()
+
+
+class StudyMismatchError(ToolsenseError, ValueError):
+    """A study folder resumed with other settings, another model or another ingredient file."""
+
+
+def _file_digest(path: str | Path | None) -> str | None:
+    """sha256 of a file's bytes (None for no file): what a study's model or ingredients were."""
+    if path is None:
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def study_identity(model_dir: str | Path, conditions: tuple[str, ...], settings: EvaluateSettings,
+                   ingredients_file: str | None) -> dict[str, Any]:
+    """What a study's records rest on (``OUT/study.json``): its settings as JSON, the model's weights
+    (when a model condition runs) and the ingredient file, each as a digest."""
+    from ..model.checkpoint import WEIGHTS
+
+    identity: dict[str, Any] = {"settings": json.loads(json.dumps(dataclasses.asdict(settings))),
+                                "ingredients_file": _file_digest(ingredients_file)}
+    if any(condition != "demonstrator" for condition in conditions):
+        identity["model_weights"] = _file_digest(Path(model_dir) / WEIGHTS)
+        if settings.ensemble:
+            identity["ensemble_weights"] = [_file_digest(Path(folder) / WEIGHTS) for folder in settings.ensemble]
+    return identity
+
+
+def check_study(out: Path, identity: dict[str, Any]) -> None:
+    """Refuse to run into ``out`` if its ``study.json`` says its records rest on other settings,
+    weights or ingredients than ``identity``; otherwise record ``identity`` there (a folder from
+    before the manifest existed takes the current run's). A setting added since a manifest was
+    written counts as its default there."""
+    path = out / STUDY_JSON
+    earlier = read_json(path)
+    if path.exists() and not isinstance(earlier, dict):
+        raise StudyMismatchError(f"{path}: not a study manifest (unreadable JSON); move it away to resume")
+    merged = dict(identity)
+    if isinstance(earlier, dict):
+        defaults = json.loads(json.dumps(dataclasses.asdict(EvaluateSettings())))
+        before = {**defaults, **(earlier.get("settings") or {})}
+        for field, value in identity["settings"].items():
+            if before.get(field) != value:
+                raise StudyMismatchError(f"{path}: field 'settings.{field}': the study was run with "
+                                         f"{before.get(field)!r}, this run asks for {value!r}; use another --out")
+        for field, what in (("ingredients_file", "ingredient file"), ("model_weights", "model weights"),
+                            ("ensemble_weights", "ensemble members' weights")):
+            if field in earlier and field in identity and earlier[field] != identity[field]:
+                raise StudyMismatchError(f"{path}: field '{field}': the study was run with other {what}; "
+                                         "use another --out")
+        merged = {**earlier, **identity}
+        if merged == earlier:
+            return
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(merged, indent=2, sort_keys=True))
 
 
 def trial_specs(catalogue_names: list[str], amounts: dict[str, list[float]], seeds: list[int]) -> list[TrialSpec]:
@@ -117,17 +186,21 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                      "choices": choices.to_dict() if choices is not None else None},
                     keeper.arrays() if keeper is not None else {})
     else:
-        model = load_model(model_dir)
-        loop = ClosedLoop(model, LoopSettings(search=search_settings(condition, settings.sensor_balance),
-                                              generation_feedback_rate=settings.generation_feedback_rate,
-                                              entry_feedback_rate=settings.entry_feedback_rate,
-                                              regression=settings.regression, line_up=settings.line_up,
-                                              line_up_slide=settings.line_up_slide,
-                                              wall_margin=settings.wall_margin,
-                                              ladle_wall_reach=settings.ladle_wall_reach,
-                                              force_limit=settings.force_limit))
-        kitchen = Kitchen(ingredient, specs[0].amount,
-                          world.replace(render=figures or model.config.model.modalities.image))
+        models = [load_model(folder) for folder in (model_dir, *settings.ensemble)]
+        loop_settings = LoopSettings(search=search_settings(condition, settings.sensor_balance),
+                                     generation_feedback_rate=settings.generation_feedback_rate,
+                                     entry_feedback_rate=settings.entry_feedback_rate,
+                                     regression=settings.regression, line_up=settings.line_up,
+                                     line_up_slide=settings.line_up_slide, wall_margin=settings.wall_margin,
+                                     ladle_wall_reach=settings.ladle_wall_reach, force_limit=settings.force_limit)
+        if settings.ensemble:
+            from ..control.ensemble import EnsembleLoop
+
+            loop: Any = EnsembleLoop(models, loop_settings, names=[str(model_dir), *settings.ensemble])
+        else:
+            loop = ClosedLoop(models[0], loop_settings)
+        images = any(model.config.model.modalities.image for model in models)
+        kitchen = Kitchen(ingredient, specs[0].amount, world.replace(render=figures or images))
 
         def run(seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
             trial = loop.run(kitchen, seed, keep_arrays=figures)
@@ -184,8 +257,12 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
         from ..model import load_model
 
         model = load_model(model_dir)
-        ClosedLoop(model).check_world(world_preset(settings.world_preset))
+        for member in (model_dir, *settings.ensemble):
+            ClosedLoop(load_model(member)).check_world(world_preset(settings.world_preset))
         model_facts = _model_facts(model, model_dir)
+        if settings.ensemble:
+            model_facts["ensemble"] = [str(model_dir), *settings.ensemble]
+    check_study(out, study_identity(model_dir, conditions, settings, ingredients_file))
     groups: dict[tuple[str, str, float], list[TrialSpec]] = {}
     for condition in conditions:
         for spec in specs:
