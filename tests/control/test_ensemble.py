@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -10,10 +12,11 @@ import toolsense  # noqa: F401
 from tiny_model import tiny_trained_model
 from toolsense.control import ensemble as ensembles
 from toolsense.control.closed_loop import ClosedLoop, LoopError, LoopSettings
-from toolsense.control.ensemble import EnsembleGenerator, EnsembleLoop, majority
+from toolsense.control.ensemble import EnsembleGenerator, EnsembleLoop, majority, predicted_grasp
 from toolsense.model import load_model, save_model
 from toolsense.perception.error_regression import RegressionSettings
 from toolsense.world import Kitchen, default_catalogue
+from toolsense.world.kinematics import ArmIK, Pose
 
 PER_TRIAL = ("search_seconds", "step_ms", "ensemble")  # wall-clock times, and what only an ensemble has
 
@@ -50,15 +53,16 @@ def test_an_ensemble_of_one_model_twice_is_that_model_bit_for_bit(tiny):
 def test_the_members_that_recognised_the_majoritys_tool_drive(tiny, monkeypatch):
     model, other, world = tiny
     votes = iter(["turner", "ladle", "ladle"])
-    monkeypatch.setattr(ensembles, "recognised_tool", lambda code: next(votes))
+    monkeypatch.setattr(ensembles, "predicted_grasp", lambda *_: next(votes))
     record = _trial(EnsembleLoop([model, other, model], names=["a", "b", "c"]), world)
-    assert [(entry["model"], entry["tool"], entry["drove"]) for entry in record.ensemble] == \
+    assert [(entry["model"], entry["grasp"], entry["drove"]) for entry in record.ensemble] == \
         [("a", "turner", False), ("b", "ladle", True), ("c", "ladle", True)]
+    assert {entry["recognised_tool"] for entry in record.ensemble} <= {"ladle", "turner"}
     assert record.slow_state == record.ensemble[1]["slow_state"]  # the first driver's keys
     assert record.ensemble[0]["slide_frame"] is None and record.ensemble[1]["slide_frame"] is not None
     monkeypatch.undo()
-    differing = _trial(EnsembleLoop([model, other]), world)  # an honest vote: one tool for the tiny rice
-    assert [entry["drove"] for entry in differing.ensemble] == [True, True]
+    differing = _trial(EnsembleLoop([model, other]), world)  # the tiny models hold still: no grasp foreseen
+    assert [(entry["grasp"], entry["drove"]) for entry in differing.ensemble] == [(None, True), (None, True)]
     assert not np.array_equal(differing.arrays["command"], _trial(ClosedLoop(model), world).arrays["command"])
 
 
@@ -80,6 +84,37 @@ def test_the_command_is_the_drivers_mean_and_their_median_opening():
     generator.observe(None, command)
     assert all(member.seen == [command] for member in members)  # every member sees what was sent
     assert majority(["ladle", "turner"]) == "ladle" and majority(["ladle", "turner", "turner"]) == "turner"
+    assert majority([None, "ladle", None]) == "ladle" and majority([None, None]) is None
+
+
+def test_a_foreseen_grasp_is_the_rack_place_where_the_gripper_would_close(tiny):
+    _, _, world = tiny
+    kitchen = Kitchen(default_catalogue()["rice"], 300.0, world)
+    ik = ArmIK(kitchen.layout)
+    home = ik.forward(kitchen.command[:6])
+    rest = kitchen.layout.rest_xy("ladle")
+    at_rack = ik.solve_near(Pose(np.array([rest[0], rest[1], home.position[2]]), home.rotation), kitchen.command[:6])
+    kitchen.close()
+
+    class Still:  # a network whose state never changes
+        step = staticmethod(lambda internal, io_input: internal)
+        prediction = staticmethod(lambda internal: internal)
+
+    class Reaching:  # a loop whose commands go to the ladle's rack place and close there after 3 steps
+        settings = LoopSettings()
+        model = SimpleNamespace(mtrnn=Still())
+
+        def __init__(self, closes: bool) -> None:
+            self.steps, self.closes = 0, closes
+
+        def action_from(self, prediction, previous):
+            self.steps += 1
+            closed = self.closes and self.steps > 3
+            return np.concatenate([at_rack, [0.0 if closed else 0.06, 20.0]])
+
+    state = SimpleNamespace(internal=None, prediction=None)
+    assert predicted_grasp(Reaching(closes=True), state, kitchen.command, ik) == "ladle"
+    assert predicted_grasp(Reaching(closes=False), state, kitchen.command, ik) is None
 
 
 def test_an_ensemble_needs_two_models_and_no_search_during_the_motion(tiny):
