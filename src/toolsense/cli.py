@@ -507,6 +507,9 @@ def evaluate(
     force_limit: Optional[float] = typer.Option(None, min=1.0, help="N: where the wrist feels more, the arm eases off "
                                                 "(the next joint targets drawn toward the measured joints); the "
                                                 "demonstrations reach 8-60 N; default: as generated"),
+    frame_weight: str = typer.Option("command", help="what weighs a slide_frame model's frame as a generated row "
+                                     "becomes a command: the command in force (command, as its training data) or "
+                                     "the generated row itself (generated)"),
     ensemble: Optional[str] = typer.Option(None, help="more model folders, comma-separated, that drive beside MODEL "
                                            "as one policy: each searches its own Cs(0), the majority by the tool "
                                            "recognised drives, their commands averaged; default: MODEL alone"),
@@ -517,10 +520,12 @@ def evaluate(
     from .world import world_preset
 
     _check_sensor_balance(sensor_balance)
-    from .control.closed_loop import LINE_UP_SOURCES
+    from .control.closed_loop import FRAME_WEIGHTS, LINE_UP_SOURCES
 
     if line_up not in LINE_UP_SOURCES:
         _fail(f"--line-up: expected one of {', '.join(LINE_UP_SOURCES)}, got {line_up!r}")
+    if frame_weight not in FRAME_WEIGHTS:
+        _fail(f"--frame-weight: expected one of {', '.join(FRAME_WEIGHTS)}, got {frame_weight!r}")
     regression_settings = None
     if regression is not None:
         from .perception.error_regression import RegressionSettings
@@ -540,7 +545,8 @@ def evaluate(
     settings = EvaluateSettings(world_preset=preset, generation_feedback_rate=feedback_rate,
                                 sensor_balance=sensor_balance, regression=regression_settings, line_up=line_up,
                                 line_up_slide=slide_settings, wall_margin=wall_margin,
-                                ladle_wall_reach=ladle_wall_reach, force_limit=force_limit, ensemble=members)
+                                ladle_wall_reach=ladle_wall_reach, force_limit=force_limit, ensemble=members,
+                                frame_weight=frame_weight)
     _output_folder(out)
     with _trial_progress(len(specs) * len(chosen)) as progress:
         summary = run_evaluate(model, out, specs, chosen, workers=workers, settings=settings,

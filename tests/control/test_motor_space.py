@@ -116,6 +116,25 @@ def test_the_slide_frame_motor_space_reads_joints_and_gives_them_back():
     np.testing.assert_allclose(motor_values(ik, motor, "slide_frame"), motor_values(ik, motor, "grip_pose"))
 
 
+def test_a_generated_row_can_weigh_its_own_frame_instead_of_the_command_in_force():
+    """The command in force far from the pot (the arm's top speed cut it short, say) gives the
+    frame no weight; weighed by the generated row, a slide in the pot gets all of it."""
+    ik = ArmIK(LAYOUT)
+    start, yaw = np.asarray(LAYOUT.pot_center) + np.array([0.02, 0.04]), math.radians(160.0)
+    frame = _frame(start, yaw, 0.07)
+    reference = _slide(np.asarray(LAYOUT.pot_center), 0.0, 0.02)  # the slide as the frame sees it
+    row = np.concatenate([pose_vector(reference), [0.0]])
+    far = ik.solve(pose_with_lowest_at("turner", LAYOUT.bowl_center[0], LAYOUT.bowl_center[1], 0.95, DIG),
+                   ik.default_seeds()[0])
+    previous = np.concatenate([far, [0.0]])
+    assert frame_weight(LAYOUT, ik.forward(far), 0.0) == pytest.approx(0.0)
+    by_command = joint_targets(ik, row, "slide_frame", previous, frame)
+    by_row = joint_targets(ik, row, "slide_frame", previous, frame, weigh_generated=True)
+    np.testing.assert_allclose(ik.forward(by_command[:6]).position, reference.position, atol=2e-3)
+    np.testing.assert_allclose(ik.forward(by_row[:6]).position,
+                               from_slide_frame(LAYOUT, reference, frame, 1.0).position, atol=2e-3)
+
+
 def test_a_blade_driven_into_the_wall_is_held_inside_it_and_one_clear_of_it_is_left_alone():
     from toolsense.control.motor_space import inside_the_wall
     from toolsense.world.tools import TURNER_BLADE, turner_blade_axes
@@ -209,3 +228,12 @@ def test_the_tool_in_hand_is_the_one_at_whose_rack_place_the_hand_closed():
     assert tool_in_hand(LAYOUT, np.array([*LAYOUT.ladle_rest, 0.9])) == "ladle"
     assert tool_in_hand(LAYOUT, np.array([LAYOUT.turner_rest[0] + 0.02, LAYOUT.turner_rest[1], 0.9])) == "turner"
     assert tool_in_hand(LAYOUT, np.array([*LAYOUT.pot_center, 0.9])) is None
+
+
+def test_the_loop_refuses_an_unknown_frame_weight_or_line_up_in_one_line():
+    from toolsense.control.closed_loop import LoopError, LoopSettings
+
+    with pytest.raises(LoopError, match="field 'frame_weight'"):
+        LoopSettings(frame_weight="measured")
+    with pytest.raises(LoopError, match="field 'line_up'"):
+        LoopSettings(line_up="guess")

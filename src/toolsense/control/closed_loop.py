@@ -58,6 +58,7 @@ from .scripted import SlideSettings
 
 LINE_UP_STREAM = 0x511DE  # `ClosedLoop.line_up`'s generator: the trial's seed and this stream
 LINE_UP_SOURCES = ("camera", "simulator")
+FRAME_WEIGHTS = ("command", "generated")
 
 
 class LoopError(ToolsenseError, ValueError):
@@ -103,6 +104,11 @@ class LoopSettings:
     # the pot's wall or bottom is not wrenched out of the fingers (`ease_off`); the demonstrations
     # reach 8-60 N in their motion parts (`benchmarks/demo_contact.py`); None: as generated
     force_limit: float | None = None
+    # what weighs a slide frame's pose (`frame_weight`) as a generated row becomes a command:
+    # "command", the command in force, as the training data weigh each row by the row before it;
+    # "generated", the generated row itself (its pose as the frame sees it), so that a command the
+    # arm's top speed cut short does not weigh the next one (`joint_targets`)
+    frame_weight: str = "command"
 
     def guards(self) -> dict[str, float | None] | None:
         """The guards on the commands that are set, by name (a trial's record keeps them); None: none."""
@@ -113,6 +119,9 @@ class LoopSettings:
         if self.line_up not in LINE_UP_SOURCES:
             raise LoopError(f"loop settings: field 'line_up': must be one of {', '.join(LINE_UP_SOURCES)}, "
                             f"got {self.line_up!r}")
+        if self.frame_weight not in FRAME_WEIGHTS:
+            raise LoopError(f"loop settings: field 'frame_weight': must be one of {', '.join(FRAME_WEIGHTS)}, "
+                            f"got {self.frame_weight!r}")
 
 
 @dataclass
@@ -242,7 +251,7 @@ class ClosedLoop:
         a slide frame; ``sensed``: the last observation, which ``LoopSettings.force_limit`` reads."""
         values = self.model.split_io(prediction[0])
         motor = joint_targets(self._arm_ik, values["motor"], self.motor_space, previous, self._frame,
-                              self._wall_margin(), self._held_tool)
+                              self._wall_margin(), self._held_tool, self.settings.frame_weight == "generated")
         if self.settings.force_limit is not None and sensed is not None:
             motor[:6] = ease_off(motor[:6], sensed.joints[:6], sensed.force[:3], self.settings.force_limit)
         grip = values["grip"]
@@ -403,7 +412,7 @@ class ClosedLoop:
             regressions=motion.regressions,
             final_slow_state=None if motion.regressions is None else [float(v) for v in motion.slow_state],
             slide_frame=({**self._frame.to_dict(), "line_up": self.settings.line_up, "blocks_seen": self._blocks_seen,
-                          "wall_margin": self.settings.wall_margin,
+                          "wall_margin": self.settings.wall_margin, "frame_weight": self.settings.frame_weight,
                           "line_up_slide": self.settings.line_up_slide.changes()}
                          if self.motor_space in FRAMED_SPACES else None),
             guards=self.settings.guards(),

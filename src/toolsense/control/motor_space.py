@@ -272,12 +272,15 @@ def motor_values(ik: ArmIK | None, motor: np.ndarray, motor_space: str,
 
 def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previous: np.ndarray,
                   frame: SlideFrame = SlideFrame(), wall_margin: float | None = None,
-                  held_tool: str | None = None) -> np.ndarray:
+                  held_tool: str | None = None, weigh_generated: bool = False) -> np.ndarray:
     """(7,) arm joint targets and opening for one row of motor values in ``motor_space``;
     ``previous``, the command in force (6 arm joint targets, and its opening if given), starts
     the inverse kinematics and gives a slide frame's weight (the new opening stands in for a
-    missing one). ``wall_margin`` (m): the ``held_tool``'s working end in the pot is kept that far
-    inside the pot's wall (`inside_the_wall`; a pose space only); None, or no tool held: as generated."""
+    missing one), or with ``weigh_generated`` the generated row itself does (its pose as the frame
+    sees it, and its opening): a command in force that the arm's top speed cut short then does
+    not weigh the next one. ``wall_margin`` (m): the ``held_tool``'s working end in the pot is kept
+    that far inside the pot's wall (`inside_the_wall`; a pose space only); None, or no tool held:
+    as generated."""
     values = np.asarray(values, dtype=np.float64)
     previous = np.asarray(previous, dtype=np.float64)
     if motor_space == "joints":
@@ -286,8 +289,12 @@ def joint_targets(ik: ArmIK | None, values: np.ndarray, motor_space: str, previo
         raise ValueError(f"motor space {motor_space!r}: needs the arm's kinematics (ArmIK)")
     pose = pose_from_vector(values[:6])
     if motor_space in FRAMED_SPACES and not frame.identity:
-        opening = float(previous[6]) if len(previous) > 6 else float(values[6])
-        pose = from_slide_frame(ik.layout, pose, frame, *frame_weights(ik.layout, ik.forward(previous[:6]), opening, motor_space))
+        if weigh_generated:
+            weights = frame_weights(ik.layout, pose, float(values[6]), motor_space)
+        else:
+            opening = float(previous[6]) if len(previous) > 6 else float(values[6])
+            weights = frame_weights(ik.layout, ik.forward(previous[:6]), opening, motor_space)
+        pose = from_slide_frame(ik.layout, pose, frame, *weights)
     if wall_margin is not None and held_tool is not None:
         pose = inside_the_wall(ik.layout, pose, wall_margin, held_tool)
     arm = ik.track(pose, previous[:6])

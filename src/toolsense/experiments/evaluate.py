@@ -85,6 +85,7 @@ class EvaluateSettings:
     # more model folders that drive beside the study's model as one policy (`toolsense.control.ensemble`);
     # (): the study's model alone
     ensemble: tuple[str, ...] = ()
+    frame_weight: str = "command"  # what weighs a slide frame's pose as it becomes a command (``LoopSettings``)
 
 
 class StudyMismatchError(ToolsenseError, ValueError):
@@ -192,7 +193,8 @@ def _run_group(model_dir: str, condition: str, specs: list[TrialSpec], settings:
                                      entry_feedback_rate=settings.entry_feedback_rate,
                                      regression=settings.regression, line_up=settings.line_up,
                                      line_up_slide=settings.line_up_slide, wall_margin=settings.wall_margin,
-                                     ladle_wall_reach=settings.ladle_wall_reach, force_limit=settings.force_limit)
+                                     ladle_wall_reach=settings.ladle_wall_reach, force_limit=settings.force_limit,
+                                     frame_weight=settings.frame_weight)
         if settings.ensemble:
             from ..control.ensemble import EnsembleLoop
 
