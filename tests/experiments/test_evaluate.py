@@ -141,6 +141,9 @@ def test_evaluate_command_refuses_bad_conditions_and_models(model_dir, tmp_path)
     member = runner.invoke(app, ["evaluate", "--model", str(model_dir), "--out", str(tmp_path),
                                  "--ensemble", str(tmp_path / "gone")])
     assert member.exit_code == 2 and "gone" in member.output and "Traceback" not in member.output
+    weight = runner.invoke(app, ["evaluate", "--model", str(model_dir), "--out", str(tmp_path),
+                                 "--frame-weight", "measured"])
+    assert weight.exit_code == 2 and "--frame-weight" in weight.output and "Traceback" not in weight.output
     assert not (tmp_path / "summary.json").exists()
 
 
