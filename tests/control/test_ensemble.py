@@ -100,8 +100,8 @@ def test_a_foreseen_grasp_is_the_rack_place_where_the_gripper_would_close(tiny):
         step = staticmethod(lambda internal, io_input: internal)
         prediction = staticmethod(lambda internal: internal)
 
-    class Reaching:  # a loop whose commands go to the ladle's rack place and close there after 3 steps
-        settings = LoopSettings()
+    class Reaching:  # a loop whose hand, closed at first (the spatula's), opens, goes to the ladle's
+        settings = LoopSettings()  # rack place and closes there after 3 steps
         model = SimpleNamespace(mtrnn=Still())
 
         def __init__(self, closes: bool) -> None:
@@ -109,6 +109,8 @@ def test_a_foreseen_grasp_is_the_rack_place_where_the_gripper_would_close(tiny):
 
         def action_from(self, prediction, previous):
             self.steps += 1
+            if self.steps == 1:
+                return np.concatenate([previous[:6], [0.0, 20.0]])
             closed = self.closes and self.steps > 3
             return np.concatenate([at_rack, [0.0 if closed else 0.06, 20.0]])
 

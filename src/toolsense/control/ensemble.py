@@ -52,18 +52,21 @@ def predicted_grasp(member: ClosedLoop, generator: MotionGenerator, previous: np
     """The tool ``member``'s motion would close on (None: none within `GRASP_HORIZON` steps, or away
     from the rack): its network run from ``generator``'s state on its own predictions (feedback
     rate 1), its commands made by a copy of its loop (its gripper latch stays as it is), from the
-    command in force ``previous``; the hand's place when the gripper closes, by `tool_in_hand`."""
+    command in force ``previous``; the hand's place when the gripper, once open, closes again, by
+    `tool_in_hand` (the motion part starts with the hand closed: the stirring's spatula was in it)."""
     probe = copy.copy(member)
     internal, prediction = generator.internal, generator.prediction
     previous = np.asarray(previous, dtype=float)[:7]
     closing = member.settings.close_below if member.settings.close_below is not None else CLOSING_BELOW
+    opened = False
     with torch.no_grad():
         for _ in range(GRASP_HORIZON):
             try:
                 action = probe.action_from(prediction, previous)
             except IKError:
                 return None
-            if action[6] < closing:
+            opened = opened or action[6] > member.settings.open_above
+            if opened and action[6] < closing:
                 return tool_in_hand(ik.layout, ik.forward(previous[:6]).position)
             previous = action[:7]
             internal = member.model.mtrnn.step(internal, prediction)
