@@ -226,7 +226,7 @@ def test_a_slide_frame_model_lines_its_slide_up_with_the_block_and_leaves_grains
     np.testing.assert_array_equal(again.arrays["command"], bread.arrays["command"])
     rice = loop.run(Kitchen(catalogue["rice"], 300, world), seed=2)
     assert rice.slide_frame == {"offset_x": 0.0, "offset_y": 0.0, "yaw_deg": 0.0, "stretch": 1.0, "rise_mm": 0.0,
-                                "line_up": "camera", "blocks_seen": 0, "wall_margin": None,
+                                "line_up": "camera", "blocks_seen": 0, "wall_margin": None, "frame_weight": "command",
                                 "line_up_slide": {}}  # a bed: no block seen
     assert frame["line_up"] == "camera" and frame["blocks_seen"] == 1
     truth = ClosedLoop(model, LoopSettings(search=SearchSettings(fast_max_iterations=5), line_up="simulator")).run(
