@@ -512,7 +512,8 @@ def evaluate(
                                      "the generated row itself (generated)"),
     ensemble: Optional[str] = typer.Option(None, help="more model folders, comma-separated, that drive beside MODEL "
                                            "as one policy: each searches its own Cs(0), the majority by the tool "
-                                           "recognised drives, their commands averaged; default: MODEL alone"),
+                                           "its own motion would close on drives, their commands averaged; "
+                                           "default: MODEL alone"),
 ) -> None:
     """Closed-loop trials of a model over many ingredients and seeds; per-stage success with Wilson intervals."""
     from .experiments.evaluate import EvaluateSettings, default_trials, evaluate as run_evaluate
