@@ -163,8 +163,8 @@ class TrialRecord:
     # None: none was set
     guards: dict[str, float | None] | None = None
     # an ensemble's trial (`toolsense.control.ensemble`): per member its model, the Cs(0) it found,
-    # the pair it recognised and the tool that calls for, and whether it drove the motion; the
-    # keys above are the first driving member's. None: one model
+    # the pair it recognised, the tool its own motion would close on, and whether it drove the
+    # motion; the keys above are the first driving member's. None: one model
     ensemble: list[dict[str, Any]] | None = None
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 

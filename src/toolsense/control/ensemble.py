@@ -116,6 +116,7 @@ class EnsembleLoop:
         self.members = [ClosedLoop(model, settings) for model in models]
         self.names = names if names is not None else [f"member {i}" for i in range(len(models))]
         self.settings = settings
+        self._ik: ArmIK | None = None  # the arm of the kitchen last run, for `predicted_grasp`
 
     def check_world(self, config: WorldConfig) -> None:
         for member in self.members:
@@ -131,12 +132,13 @@ class EnsembleLoop:
         kitchen.remove_spatula()  # the gap
         codes = [member.model.latent_codes[search.nearest_training]
                  for member, (_, search) in zip(self.members, perceived)]
-        ik = ArmIK(kitchen.layout)
+        if self._ik is None or self._ik.layout != kitchen.layout:
+            self._ik = ArmIK(kitchen.layout)
         frames, generators, votes = [], [], []
         for member, code, (observed, search) in zip(self.members, codes, perceived):
             frames.append(member.line_up(kitchen, seed, code).to_dict())
             generators.append(MotionGenerator(member, search.slow_state, observed, kitchen.config.stir_steps))
-            votes.append(predicted_grasp(member, generators[-1], kitchen.command, ik))
+            votes.append(predicted_grasp(member, generators[-1], kitchen.command, self._ik))
         tool = majority(votes)
         drivers = [index for index, vote in enumerate(votes) if vote == tool]
         lead = self.members[drivers[0]]

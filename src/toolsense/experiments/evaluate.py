@@ -259,8 +259,8 @@ def evaluate(model_dir: str | Path, out: str | Path, specs: list[TrialSpec], con
         from ..model import load_model
 
         model = load_model(model_dir)
-        for member in (model_dir, *settings.ensemble):
-            ClosedLoop(load_model(member)).check_world(world_preset(settings.world_preset))
+        for member in (model, *(load_model(folder) for folder in settings.ensemble)):
+            ClosedLoop(member).check_world(world_preset(settings.world_preset))
         model_facts = _model_facts(model, model_dir)
         if settings.ensemble:
             model_facts["ensemble"] = [str(model_dir), *settings.ensemble]
